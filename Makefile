@@ -1,0 +1,34 @@
+# Every target installs into .venv first when needed (a fresh machine needs only python3.12).
+SHELL := /bin/bash
+PYTHON_BOOT := $(shell command -v python3.12 >/dev/null 2>&1 && python3.12 --version >/dev/null 2>&1 && echo python3.12 || ls -d /root/.pyenv/versions/3.12*/bin/python3.12 /usr/bin/python3.12 /usr/local/bin/python3.12 2>/dev/null | head -n 1)
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+ARGS ?=
+
+.PHONY: install test test-all bench train clean
+
+$(STAMP): pyproject.toml
+	@test -n "$(PYTHON_BOOT)" || { echo "python3.12 not found: install Python >= 3.12" >&2; exit 1; }
+	@test -x $(PY) || $(PYTHON_BOOT) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+install: $(STAMP)
+
+# CPU only, slow tests skipped (pass ARGS=--runslow to include them).
+test: $(STAMP)
+	JAX_PLATFORMS=$${JAX_PLATFORMS:-cpu} $(PY) -m pytest -q $(ARGS)
+
+test-all: $(STAMP)
+	JAX_PLATFORMS=$${JAX_PLATFORMS:-cpu} $(PY) -m pytest -q --runslow $(ARGS)
+
+bench: $(STAMP)
+	$(PY) experiments/bench_env.py $(ARGS)
+
+train: $(STAMP)
+	$(PY) -m d2ac_jax.train $(ARGS)
+
+clean:
+	rm -rf $(VENV) .pytest_cache

@@ -1,0 +1,268 @@
+"""A pure-functional random-delay wrapper for one unbatched brax environment.
+
+Timeline of one agent step ``t -> t + 1`` (``t = 0`` right after reset)::
+
+    agent sends a_t  --(action delay d_a ~ p_a)-->  arrives at the env at t + d_a
+    env applies the newest-SENT action that has arrived by t (zeros before any)
+    env produces s_{t+1}, R_{t+1} (cumulative reward), terminated, truncated
+    s_{t+1}  --(observation delay d_o ~ p_o)-->  arrives at the agent at t + 1 + d_o
+    agent sees the newest-PRODUCED observation that has arrived by t + 1
+
+Each message draws its own i.i.d. delay. Because the agent keeps the newest
+arrival, the age of what it sees is not distributed as the pmf:
+``P(age > a) = prod_{s<=a} (1 - F(s))``. The agent's reward is the difference
+of the cumulative rewards carried by the observation it sees now and the one
+it saw before, so every reward reaches the agent exactly once. After the inner
+env ends (terminated or truncated) it is not stepped again and its last
+observation is re-sent every step with a fresh delay; the agent's episode ends
+when that observation reaches it.
+
+Both queues are rings of ``max_delay + 1`` slots: a message older than that
+has surely arrived and a newer one has too, so it can never be the newest
+arrival and may be overwritten. Writes are one-hot selects (elementwise, no
+scatter) so the wrapper costs little next to a physics step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, State
+from flax import struct
+
+from d2ac_jax import delays as delays_lib
+
+__all__ = ["DelayQueues", "DelayedState", "DelayedEnv"]
+
+
+@struct.dataclass
+class DelayQueues:
+    """In-flight messages of one environment. ``Lo``/``La`` = max delay + 1."""
+
+    obs: jax.Array  # [Lo, obs_dim] observations in flight, slot = produced % Lo
+    cum_reward: jax.Array  # [Lo] inner cumulative reward carried with each
+    terminated: jax.Array  # [Lo] float32 flags carried with each
+    truncated: jax.Array  # [Lo]
+    produced: jax.Array  # [Lo] int32 step at which each was sent
+    arrival: jax.Array  # [Lo] int32 step at which each reaches the agent
+    actions: jax.Array  # [La, act_dim] actions in flight, slot = sent % La
+    action_sent: jax.Array  # [La] int32
+    action_arrival: jax.Array  # [La] int32
+    shown_cum_reward: jax.Array  # [] cumulative reward of the observation shown last
+    inner_cum_reward: jax.Array  # [] cumulative reward of the inner env so far
+    inner_terminated: jax.Array  # [] flags of the newest produced observation
+    inner_truncated: jax.Array  # []
+    t: jax.Array  # [] int32 agent steps since reset
+    key: jax.Array  # PRNG key for the delays
+
+
+@struct.dataclass
+class DelayedState:
+    """State of a :class:`DelayedEnv`; field names follow ``brax.envs.State``.
+
+    ``info`` holds ``terminated``, ``truncated`` (flags of the observation shown,
+    float32), ``obs_age`` (int32 steps since it was sent), ``action_history``
+    (``[M, act_dim]`` last M actions the agent sent, oldest first, M = obs max
+    delay + action max delay), ``applied_action`` (``[act_dim]`` what the inner
+    env applied at the last step) and ``steps`` (int32 agent steps).
+    """
+
+    inner: State
+    queues: DelayQueues
+    obs: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    metrics: dict[str, jax.Array] = struct.field(default_factory=dict)
+    info: dict[str, Any] = struct.field(default_factory=dict)
+
+    @property
+    def pipeline_state(self):
+        """The undelayed physics state, for rendering."""
+        return self.inner.pipeline_state
+
+
+def _inner_flags(state: State) -> tuple[jax.Array, jax.Array]:
+    """(terminated, truncated) of a brax state; truncation comes from EpisodeWrapper."""
+    truncated = jnp.asarray(state.info.get("truncation", jnp.zeros_like(state.done)), jnp.float32)
+    terminated = jnp.asarray(state.done, jnp.float32) * (1.0 - truncated)
+    return terminated, truncated
+
+
+def _write(ring: jax.Array, slot: jax.Array, value: jax.Array) -> jax.Array:
+    hit = jnp.arange(ring.shape[0]) == slot
+    return jnp.where(hit.reshape((-1,) + (1,) * (ring.ndim - 1)), value[None], ring)
+
+
+class DelayedEnv:
+    """Random observation and action delays around one unbatched brax ``Env``.
+
+    Args:
+      env: the undelayed environment (wrap it in ``brax.envs.wrappers.training.
+        EpisodeWrapper`` first for a time limit: its truncation flag travels
+        with the observation).
+      obs_delay, action_delay: :class:`~d2ac_jax.delays.DelayDistribution` or
+        spec strings accepted by :func:`d2ac_jax.delays.get`.
+
+    ``reset(rng)`` and ``step(state, action)`` are pure, jittable and vmappable.
+    """
+
+    def __init__(self, env: Env, obs_delay="none", action_delay="none"):
+        self.env = env
+        self.obs_delay = delays_lib.get(obs_delay)
+        self.action_delay = delays_lib.get(action_delay)
+        self._obs_pmf = jnp.asarray(self.obs_delay.pmf, jnp.float32)
+        self._action_pmf = jnp.asarray(self.action_delay.pmf, jnp.float32)
+
+    @property
+    def observation_size(self) -> int:
+        return self.env.observation_size
+
+    @property
+    def action_size(self) -> int:
+        return self.env.action_size
+
+    @property
+    def backend(self) -> str:
+        return self.env.backend
+
+    @property
+    def history_length(self) -> int:
+        """M: how many sent actions ``info['action_history']`` keeps."""
+        return self.obs_delay.max_delay + self.action_delay.max_delay
+
+    @property
+    def total_delay(self) -> delays_lib.DelayDistribution:
+        """The pmf of observation + action delay (the SDR window of the learner)."""
+        return delays_lib.joint(self.obs_delay, self.action_delay)
+
+    def reset(self, rng: jax.Array) -> DelayedState:
+        inner_key, delay_key = jax.random.split(rng)
+        return self.reset_from(self.env.reset(inner_key), delay_key)
+
+    def reset_from(self, inner: State, key: jax.Array) -> DelayedState:
+        """A fresh delayed state around an already reset inner state."""
+        lo = self.obs_delay.max_delay + 1
+        la = self.action_delay.max_delay + 1
+        obs = jnp.asarray(inner.obs)
+        zero_f = jnp.zeros((), jnp.float32)
+        zero_i = jnp.zeros((), jnp.int32)
+        terminated, truncated = _inner_flags(inner)
+        act_dim = self.action_size
+        queues = DelayQueues(
+            obs=jnp.broadcast_to(obs, (lo,) + obs.shape),
+            cum_reward=jnp.zeros((lo,), jnp.float32),
+            terminated=jnp.broadcast_to(terminated, (lo,)),
+            truncated=jnp.broadcast_to(truncated, (lo,)),
+            produced=jnp.zeros((lo,), jnp.int32),
+            arrival=jnp.zeros((lo,), jnp.int32),
+            actions=jnp.zeros((la, act_dim), jnp.float32),
+            action_sent=jnp.full((la,), -1, jnp.int32),
+            action_arrival=jnp.full((la,), -1, jnp.int32),
+            shown_cum_reward=zero_f,
+            inner_cum_reward=zero_f,
+            inner_terminated=terminated,
+            inner_truncated=truncated,
+            t=zero_i,
+            key=key,
+        )
+        info = {
+            "terminated": terminated,
+            "truncated": truncated,
+            "obs_age": zero_i,
+            "action_history": jnp.zeros((self.history_length, act_dim), jnp.float32),
+            "applied_action": jnp.zeros((act_dim,), jnp.float32),
+            "steps": zero_i,
+        }
+        return DelayedState(
+            inner=inner,
+            queues=queues,
+            obs=obs,
+            reward=zero_f,
+            done=jnp.maximum(terminated, truncated),
+            metrics=dict(inner.metrics),
+            info=info,
+        )
+
+    def step(self, state: DelayedState, action: jax.Array) -> DelayedState:
+        q = state.queues
+        t = q.t
+        key, action_key, obs_key = jax.random.split(q.key, 3)
+        action = jnp.asarray(action, jnp.float32)
+
+        # Action side: send a_t, apply the newest-sent action that has arrived.
+        la = q.actions.shape[0]
+        slot_a = t % la
+        d_a = delays_lib.sample_delays(action_key, self._action_pmf)
+        actions = _write(q.actions, slot_a, action)
+        action_sent = _write(q.action_sent, slot_a, t)
+        action_arrival = _write(q.action_arrival, slot_a, t + d_a)
+        arrived_a = action_arrival <= t
+        newest_a = jnp.argmax(jnp.where(arrived_a, action_sent, jnp.iinfo(jnp.int32).min))
+        applied = actions[newest_a]
+
+        # Inner env: frozen once it has ended.
+        ended = jnp.maximum(q.inner_terminated, q.inner_truncated) > 0
+        stepped = self.env.step(state.inner, applied)
+        inner = jax.tree.map(lambda old, new: jnp.where(ended, old, new), state.inner, stepped)
+        new_terminated, new_truncated = _inner_flags(stepped)
+        inner_terminated = jnp.where(ended, q.inner_terminated, new_terminated)
+        inner_truncated = jnp.where(ended, q.inner_truncated, new_truncated)
+        inner_cum_reward = q.inner_cum_reward + jnp.where(ended, 0.0, stepped.reward)
+
+        # Observation side: send s_{t+1} (or the terminal one again).
+        lo = q.obs.shape[0]
+        now = t + 1
+        slot_o = now % lo
+        d_o = delays_lib.sample_delays(obs_key, self._obs_pmf)
+        obs_ring = _write(q.obs, slot_o, jnp.asarray(inner.obs))
+        cum_reward = _write(q.cum_reward, slot_o, inner_cum_reward)
+        terminated = _write(q.terminated, slot_o, inner_terminated)
+        truncated = _write(q.truncated, slot_o, inner_truncated)
+        produced = _write(q.produced, slot_o, now)
+        arrival = _write(q.arrival, slot_o, now + d_o)
+        arrived_o = arrival <= now
+        shown = jnp.argmax(jnp.where(arrived_o, produced, jnp.iinfo(jnp.int32).min))
+
+        shown_cum_reward = cum_reward[shown]
+        shown_terminated = terminated[shown]
+        shown_truncated = truncated[shown]
+        history = state.info["action_history"]
+        if history.shape[0] > 0:
+            history = jnp.concatenate([history[1:], action[None]], axis=0)
+
+        queues = DelayQueues(
+            obs=obs_ring,
+            cum_reward=cum_reward,
+            terminated=terminated,
+            truncated=truncated,
+            produced=produced,
+            arrival=arrival,
+            actions=actions,
+            action_sent=action_sent,
+            action_arrival=action_arrival,
+            shown_cum_reward=shown_cum_reward,
+            inner_cum_reward=inner_cum_reward,
+            inner_terminated=inner_terminated,
+            inner_truncated=inner_truncated,
+            t=now,
+            key=key,
+        )
+        info = {
+            "terminated": shown_terminated,
+            "truncated": shown_truncated,
+            "obs_age": now - produced[shown],
+            "action_history": history,
+            "applied_action": applied,
+            "steps": now,
+        }
+        return DelayedState(
+            inner=inner,
+            queues=queues,
+            obs=obs_ring[shown],
+            reward=shown_cum_reward - q.shown_cum_reward,
+            done=jnp.maximum(shown_terminated, shown_truncated),
+            metrics=dict(inner.metrics),
+            info=info,
+        )
