@@ -1,0 +1,295 @@
+"""Typed, frozen configuration: algorithm presets, the learner and the trainer.
+
+``TrainConfig`` is what a run is made of (YAML files in ``configs/`` and
+``--set key=value`` overrides feed it); ``AgentConfig`` is the part the
+learner needs, with the env's sizes filled in. Both are validated when built,
+before anything compiles, with errors that name the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from typing import Any, Mapping
+
+from d2ac_jax import delays as delays_lib
+
+__all__ = ["ALGORITHMS", "AlgorithmSpec", "AgentConfig", "TrainConfig", "ConfigError", "from_dict", "load_yaml",
+           "apply_overrides"]
+
+
+class ConfigError(ValueError):
+    """A configuration value is unknown, of the wrong type or impossible."""
+
+
+@dataclasses.dataclass(frozen=True)
+class AlgorithmSpec:
+    """Switches that make one code path into each algorithm."""
+
+    distributional: bool  # Gaussian return critic (DSAC-v1 loss) vs expected value (MSE)
+    sdr: bool  # delay-weighted multi-step target vs one-step
+    num_critics: int  # 2 = clipped double-Q (SAC); 1 for the distributional critic
+    target_policy: bool  # next actions from a Polyak-averaged policy (DSAC) or the live one (SAC)
+
+
+ALGORITHMS: dict[str, AlgorithmSpec] = {
+    "d2ac": AlgorithmSpec(distributional=True, sdr=True, num_critics=1, target_policy=True),
+    "dsac": AlgorithmSpec(distributional=True, sdr=False, num_critics=1, target_policy=True),
+    "sac": AlgorithmSpec(distributional=False, sdr=False, num_critics=2, target_policy=False),
+    "sac_sdr": AlgorithmSpec(distributional=False, sdr=True, num_critics=2, target_policy=False),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentConfig:
+    """The learner. Defaults are the official D2AC ones."""
+
+    obs_size: int
+    action_size: int
+    algo: str = "d2ac"
+    hidden: tuple[int, ...] = (256, 256, 256)
+    activation: str = "gelu"
+    critic_lr: float = 1e-4
+    policy_lr: float = 1e-4
+    alpha_lr: float = 3e-4
+    gamma: float = 0.99
+    tau: float = 0.005
+    init_log_alpha: float = 1.0
+    target_entropy: float | None = None  # None -> -action_size
+    policy_delay: int = 2  # policy, alpha and targets update every n-th critic step
+    td_bound: float = 1.0
+    loss_stabiliser: float = 0.1
+    target_noise_clip: float = 3.0
+
+    def __post_init__(self):
+        _check_fields(self)
+        if self.algo not in ALGORITHMS:
+            raise ConfigError(f"algo: unknown algorithm {self.algo!r}; choose one of {', '.join(ALGORITHMS)}")
+        from d2ac_jax.networks import ACTIVATIONS
+
+        if self.activation not in ACTIVATIONS:
+            raise ConfigError(f"activation: unknown {self.activation!r}; choose one of {', '.join(ACTIVATIONS)}")
+        _positive(self, "obs_size", "action_size", "critic_lr", "policy_lr", "alpha_lr", "policy_delay",
+                  "td_bound", "target_noise_clip")
+        _non_negative(self, "loss_stabiliser")
+        if not self.hidden or any(h < 1 for h in self.hidden):
+            raise ConfigError(f"hidden: layer widths must be positive integers, got {self.hidden}")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ConfigError(f"gamma: must be in [0, 1), got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ConfigError(f"tau: must be in (0, 1], got {self.tau}")
+
+    @property
+    def spec(self) -> AlgorithmSpec:
+        return ALGORITHMS[self.algo]
+
+    @property
+    def entropy_target(self) -> float:
+        return -float(self.action_size) if self.target_entropy is None else float(self.target_entropy)
+
+
+_AGENT_KEYS = tuple(f.name for f in dataclasses.fields(AgentConfig) if f.name not in ("obs_size", "action_size"))
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """A training run. Step counts are environment steps (transitions) unless named otherwise."""
+
+    env: str = "hopper"
+    algo: str = "d2ac"
+    obs_delay: str = "none"
+    action_delay: str = "none"
+    episode_length: int = 1000
+    backend: str = "mjx"
+    num_envs: int = 20
+    updates_per_step: int = 1  # gradient updates per vector step (num_envs env steps)
+    total_steps: int = 20_000_000
+    buffer_size: int = 1_000_000
+    batch_size: int = 256
+    warmup_steps: int = 10_000
+    # learner (see AgentConfig)
+    hidden: tuple[int, ...] = (256, 256, 256)
+    activation: str = "gelu"
+    critic_lr: float = 1e-4
+    policy_lr: float = 1e-4
+    alpha_lr: float = 3e-4
+    gamma: float = 0.99
+    tau: float = 0.005
+    init_log_alpha: float = 1.0
+    target_entropy: float | None = None
+    policy_delay: int = 2
+    td_bound: float = 1.0
+    loss_stabiliser: float = 0.1
+    target_noise_clip: float = 3.0
+    # product
+    seed: int = 0
+    num_seeds: int = 1
+    eval_every: int = 50_000
+    eval_episodes: int = 10
+    eval_undelayed: bool = False
+    checkpoint_every: int = 500_000
+    keep_checkpoints: int = 3
+    log_every: int = 10_000
+
+    def __post_init__(self):
+        _check_fields(self)
+        from d2ac_jax.envs.registry import ENV_NAMES
+
+        if self.env not in ENV_NAMES:
+            raise ConfigError(f"env: unknown env {self.env!r}; choose one of {', '.join(ENV_NAMES)}")
+        if self.algo not in ALGORITHMS:
+            raise ConfigError(f"algo: unknown algorithm {self.algo!r}; choose one of {', '.join(ALGORITHMS)}")
+        for key in ("obs_delay", "action_delay"):
+            try:
+                delays_lib.get(getattr(self, key))
+            except ValueError as e:
+                raise ConfigError(f"{key}: {e}") from None
+        _positive(self, "episode_length", "num_envs", "updates_per_step", "total_steps", "buffer_size",
+                  "batch_size", "num_seeds", "eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints",
+                  "log_every")
+        _non_negative(self, "warmup_steps", "seed")
+        rows = self.buffer_size // self.num_envs
+        if rows < 1:
+            raise ConfigError(f"buffer_size: {self.buffer_size} transitions hold less than one row of "
+                              f"num_envs={self.num_envs}")
+        if self.batch_size > self.buffer_size:
+            raise ConfigError(f"batch_size: {self.batch_size} is larger than buffer_size={self.buffer_size}")
+        if self.window > rows:
+            raise ConfigError(f"buffer_size: the SDR window of {self.window} steps is longer than the buffer "
+                              f"({rows} rows of {self.num_envs} envs)")
+        if self.warmup_steps > self.buffer_size:
+            raise ConfigError(f"warmup_steps: {self.warmup_steps} exceeds buffer_size={self.buffer_size}")
+        self.agent(1, 1)  # validates the learner fields
+
+    @property
+    def total_delay(self) -> delays_lib.DelayDistribution:
+        """Observation + action delay pmf (Proposition 1)."""
+        return delays_lib.joint(delays_lib.get(self.obs_delay), delays_lib.get(self.action_delay))
+
+    @property
+    def window(self) -> int:
+        """Transitions per SDR target: max total delay + 1, or 1 without SDR."""
+        return self.total_delay.max_delay + 1 if ALGORITHMS[self.algo].sdr else 1
+
+    @property
+    def target_pmf(self):
+        """The pmf the learner mixes targets with, length ``window``."""
+        return self.total_delay.pmf if ALGORITHMS[self.algo].sdr else [1.0]
+
+    @property
+    def env_steps_per_iteration(self) -> int:
+        return self.num_envs
+
+    @property
+    def warmup_iterations(self) -> int:
+        """Vector steps of random actions before learning (at least one window)."""
+        return max(math.ceil(self.warmup_steps / self.num_envs), self.window)
+
+    @property
+    def buffer_rows(self) -> int:
+        return self.buffer_size // self.num_envs
+
+    def agent(self, obs_size: int, action_size: int) -> AgentConfig:
+        return AgentConfig(obs_size=obs_size, action_size=action_size,
+                           **{k: getattr(self, k) for k in _AGENT_KEYS})
+
+    def replace(self, **changes) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in dataclasses.fields(self)}
+
+
+def _positive(cfg, *keys):
+    for k in keys:
+        v = getattr(cfg, k)
+        if not v > 0:
+            raise ConfigError(f"{k}: must be > 0, got {v!r}")
+
+
+def _non_negative(cfg, *keys):
+    for k in keys:
+        v = getattr(cfg, k)
+        if not v >= 0:
+            raise ConfigError(f"{k}: must be >= 0, got {v!r}")
+
+
+def _type_ok(value, annotation) -> bool:
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        return any(_type_ok(value, a) for a in typing.get_args(annotation))
+    if annotation is type(None):
+        return value is None
+    if origin is tuple:
+        (elem, _) = typing.get_args(annotation)
+        return isinstance(value, tuple) and all(_type_ok(v, elem) for v in value)
+    if annotation is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if annotation is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, annotation)
+
+
+def _check_fields(cfg):
+    hints = typing.get_type_hints(type(cfg))
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if isinstance(value, list):
+            value = tuple(value)
+            object.__setattr__(cfg, f.name, value)
+        if hints[f.name] is float and isinstance(value, int) and not isinstance(value, bool):
+            object.__setattr__(cfg, f.name, float(value))
+            value = float(value)
+        if not _type_ok(value, hints[f.name]):
+            raise ConfigError(f"{f.name}: expected {_type_name(hints[f.name])}, got {value!r}")
+
+
+def _type_name(annotation) -> str:
+    return getattr(annotation, "__name__", None) or str(annotation).replace("typing.", "")
+
+
+def from_dict(values: Mapping[str, Any], base: TrainConfig | None = None) -> TrainConfig:
+    """A ``TrainConfig`` from a mapping; unknown keys are rejected by name."""
+    known = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ConfigError(f"unknown config key(s): {', '.join(unknown)}; known keys: {', '.join(sorted(known))}")
+    return dataclasses.replace(base or TrainConfig(), **values)
+
+
+def load_yaml(path: str, base: TrainConfig | None = None) -> TrainConfig:
+    """Reads a YAML mapping of config keys (see ``configs/``)."""
+    import yaml
+
+    try:
+        with open(path) as f:
+            values = yaml.safe_load(f) or {}
+    except OSError as e:
+        raise ConfigError(f"cannot read config file {path!r}: {e.strerror}") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+    if not isinstance(values, dict):
+        raise ConfigError(f"{path}: expected a mapping of config keys, got {type(values).__name__}")
+    try:
+        return from_dict(values, base)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+
+
+def apply_overrides(config: TrainConfig, overrides: list[str]) -> TrainConfig:
+    """Applies ``key=value`` strings; values are parsed as YAML scalars or lists."""
+    import yaml
+
+    values = {}
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        try:
+            values[key.strip()] = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            raise ConfigError(f"--set {key}: cannot parse value {raw!r}") from None
+    return from_dict(values, config)

@@ -1,0 +1,150 @@
+"""The whole training program: env stepping, replay and updates in one scan.
+
+``make_train(config)`` returns a :class:`Trainer` whose ``init(key)`` builds
+the state and fills the buffer with ``warmup_iterations`` vector steps of
+uniform random actions, and whose ``run(state, n_iterations)`` does, per
+iteration and all inside one ``jax.lax.scan``: one stochastic policy action
+for every env, one vector env step, one buffer row, ``updates_per_step``
+updates on sampled windows. Both are pure and vmap over seeds::
+
+    trainer = make_train(config)
+    init = jax.jit(jax.vmap(trainer.init))
+    run = jax.jit(jax.vmap(lambda s: trainer.run(s, 1000)), donate_argnums=0)
+    state = init(jax.random.split(jax.random.key(0), 8))
+    state, metrics = run(state)      # metrics: [8] per key
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from d2ac_jax import buffer as buffer_lib
+from d2ac_jax.agents.actor_critic import ACTOR_METRICS, Agent, AgentState, make_agent
+from d2ac_jax.config import TrainConfig
+from d2ac_jax.envs import TrainingEnv, make_env
+from d2ac_jax.envs.training import AutoResetState
+
+__all__ = ["TrainState", "Trainer", "make_train", "transition_row"]
+
+
+@struct.dataclass
+class TrainState:
+    agent: AgentState
+    env: AutoResetState
+    buffer: buffer_lib.BufferState
+    key: jax.Array
+    episode_return: jax.Array  # [num_envs] agent reward summed over the running episode
+    episode_length: jax.Array  # [num_envs] int32
+    env_steps: jax.Array  # [] int32 transitions collected, warm-up included
+    iterations: jax.Array  # [] int32 iterations of `run` done
+
+
+@struct.dataclass
+class Trainer:
+    config: TrainConfig = struct.field(pytree_node=False)
+    env: TrainingEnv = struct.field(pytree_node=False)
+    agent: Agent = struct.field(pytree_node=False)
+    init: Callable[[jax.Array], TrainState] = struct.field(pytree_node=False)
+    run: Callable[[TrainState, int], tuple[TrainState, dict]] = struct.field(pytree_node=False)
+
+
+def transition_row(env_state: AutoResetState, action: jax.Array, next_state: AutoResetState) -> dict:
+    """What the buffer stores for one vector step; ``next_obs`` is pre-reset."""
+    return {
+        "obs": env_state.obs,
+        "action": action,
+        "reward": next_state.reward,
+        "terminal": next_state.info["terminated"],
+        "episode_end": next_state.done,
+        "next_obs": next_state.info["final_obs"],
+    }
+
+
+def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
+    """Builds the compiled-program pieces of one run (one seed; vmap for more)."""
+    env = env or make_env(config.env, obs_delay=config.obs_delay, action_delay=config.action_delay,
+                          episode_length=config.episode_length, backend=config.backend,
+                          num_envs=config.num_envs)
+    agent = make_agent(config.agent(env.observation_size, env.action_size))
+    window = config.window
+    pmf = jnp.asarray(config.target_pmf, jnp.float32)
+    n = config.num_envs
+
+    def env_step(state: TrainState, action: jax.Array) -> tuple[TrainState, dict]:
+        next_env = env.step(state.env, action)
+        buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env))
+        ret = state.episode_return + next_env.reward
+        length = state.episode_length + 1
+        done = next_env.done > 0
+        episodes = {"episode_return_sum": jnp.sum(jnp.where(done, ret, 0.0)),
+                    "episode_length_sum": jnp.sum(jnp.where(done, length, 0)).astype(jnp.float32),
+                    "episodes": jnp.sum(done).astype(jnp.float32)}
+        state = state.replace(env=next_env, buffer=buf, episode_return=jnp.where(done, 0.0, ret),
+                              episode_length=jnp.where(done, 0, length), env_steps=state.env_steps + n)
+        return state, episodes
+
+    def init(key: jax.Array) -> TrainState:
+        agent_key, env_key, warm_key, key = jax.random.split(key, 4)
+        env_state = env.reset(env_key)
+        example = transition_row(env_state, jnp.zeros((n, env.action_size)), env_state)
+        state = TrainState(
+            agent=agent.init(agent_key, pmf),
+            env=env_state,
+            buffer=buffer_lib.init(config.buffer_rows, example),
+            key=key,
+            episode_return=jnp.zeros((n,), jnp.float32),
+            episode_length=jnp.zeros((n,), jnp.int32),
+            env_steps=jnp.zeros((), jnp.int32),
+            iterations=jnp.zeros((), jnp.int32),
+        )
+
+        def warm(s, k):
+            action = jax.random.uniform(k, (n, env.action_size), minval=-1.0, maxval=1.0)
+            return env_step(s, action)[0], None
+
+        state, _ = jax.lax.scan(warm, state, jax.random.split(warm_key, config.warmup_iterations))
+        # Warm-up episodes are not the policy's: start the statistics afresh.
+        return state
+
+    def iteration(state: TrainState, _):
+        key, act_key, update_key = jax.random.split(state.key, 3)
+        action = agent.act(state.agent.policy_params, state.env.obs, act_key)
+        state, episodes = env_step(state.replace(key=key), action)
+
+        def one_update(agent_state, k):
+            sample_key, step_key = jax.random.split(k)
+            batch = buffer_lib.sample(state.buffer, sample_key, config.batch_size, window)
+            return agent.update(agent_state, batch, step_key)
+
+        agent_state, metrics = jax.lax.scan(one_update, state.agent,
+                                            jax.random.split(update_key, config.updates_per_step))
+        state = state.replace(agent=agent_state, iterations=state.iterations + 1)
+        return state, (jax.tree.map(jnp.sum, metrics), episodes)
+
+    def run(state: TrainState, n_iterations: int) -> tuple[TrainState, dict]:
+        """``n_iterations`` (a Python int) iterations; returns chunk-mean metrics.
+
+        ``episode_return`` is the mean agent return of the episodes that ended
+        in the chunk (NaN if none did), under the stochastic training policy.
+        """
+        state, (sums, episodes) = jax.lax.scan(iteration, state, None, length=n_iterations)
+        sums = jax.tree.map(jnp.sum, sums)
+        episodes = jax.tree.map(jnp.sum, episodes)
+        updates = float(n_iterations * config.updates_per_step)
+        actor_updates = jnp.maximum(sums["actor_updates"], 1.0)
+        metrics = {k: v / (actor_updates if k in ACTOR_METRICS else updates) for k, v in sums.items()
+                   if k != "actor_updates"}
+        count = episodes["episodes"]
+        metrics["episode_return"] = jnp.where(count > 0, episodes["episode_return_sum"] / jnp.maximum(count, 1),
+                                              jnp.nan)
+        metrics["episode_length"] = jnp.where(count > 0, episodes["episode_length_sum"] / jnp.maximum(count, 1),
+                                              jnp.nan)
+        metrics["episodes"] = count
+        return state, metrics
+
+    return Trainer(config=config, env=env, agent=agent, init=init, run=run)
