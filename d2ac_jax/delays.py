@@ -165,7 +165,12 @@ def _validated_pmf(pmf) -> np.ndarray:
 
 def from_pmf(pmf: Iterable[float], name: str = "custom") -> DelayDistribution:
     """A distribution from ``pmf[d] = P(delay = d)``; raises ValueError on bad input."""
-    return DelayDistribution(np.asarray(list(pmf) if not isinstance(pmf, np.ndarray) else pmf), name)
+    if not isinstance(pmf, np.ndarray):
+        try:
+            pmf = list(pmf)  # accepts generators and other one-shot iterables
+        except TypeError as e:
+            raise ValueError(f"a pmf must be a 1-D sequence of numbers, got {pmf!r}") from e
+    return DelayDistribution(pmf, name)  # validated (and converted) in __post_init__
 
 
 def constant(k: int) -> DelayDistribution:

@@ -204,7 +204,9 @@ class DelayedEnv:
 
         # Inner env: frozen once it has ended.
         ended = jnp.maximum(q.inner_terminated, q.inner_truncated) > 0
-        stepped = self.env.step(state.inner, applied)
+        # brax envs (hopper, ...) update state.metrics/info in place: step a copy
+        # of the containers so the frozen branch and the caller's state stay intact.
+        stepped = self.env.step(jax.tree.map(lambda x: x, state.inner), applied)
         inner = jax.tree.map(lambda old, new: jnp.where(ended, old, new), state.inner, stepped)
         new_terminated, new_truncated = _inner_flags(stepped)
         inner_terminated = jnp.where(ended, q.inner_terminated, new_terminated)

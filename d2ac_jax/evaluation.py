@@ -1,0 +1,54 @@
+"""Deterministic-policy evaluation in the delayed (or undelayed) environment.
+
+``make_evaluate(trainer)`` returns ``evaluate(policy_params, key) -> returns``
+with ``returns`` of shape ``[episodes]``: each episode runs in its own copy of
+the env (vmap) for at most ``episode_length + max total delay + 1`` agent
+steps, the longest an episode can last, inside one ``lax.scan``. Compile it
+once (jit, and vmap over seeds) and call it between training chunks.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from d2ac_jax.envs import DelayedEnv
+
+__all__ = ["make_evaluate", "mean_and_sem"]
+
+
+def make_evaluate(trainer, episodes: int | None = None, delayed: bool = True) -> Callable:
+    """Evaluation of ``trainer``'s agent; ``delayed=False`` removes both delays."""
+    config = trainer.config
+    episodes = episodes or config.eval_episodes
+    train_env: DelayedEnv = trainer.env.env
+    env = train_env if delayed else DelayedEnv(train_env.env)
+    horizon = config.episode_length + env.obs_delay.max_delay + env.action_delay.max_delay + 1
+    act = trainer.agent.act_deterministic
+
+    def evaluate(policy_params, key: jax.Array) -> jax.Array:
+        state = jax.vmap(env.reset)(jax.random.split(key, episodes))
+
+        def step(carry, _):
+            state, ret, alive = carry
+            action = act(policy_params, state.obs)
+            state = jax.vmap(env.step)(state, action)
+            ret = ret + alive * state.reward
+            alive = alive * (1.0 - state.done)
+            return (state, ret, alive), None
+
+        init = (state, jnp.zeros((episodes,)), jnp.ones((episodes,)))
+        (_, returns, _), _ = jax.lax.scan(step, init, None, length=horizon)
+        return returns
+
+    return evaluate
+
+
+def mean_and_sem(returns) -> tuple[float, float]:
+    """Mean and standard error of the mean of a 1-D array of returns."""
+    r = np.asarray(returns, dtype=np.float64).reshape(-1)
+    sem = float(r.std(ddof=1) / np.sqrt(r.size)) if r.size > 1 else 0.0
+    return float(r.mean()), sem

@@ -1,0 +1,91 @@
+"""Learning curves: ``python -m d2ac_jax.plot RUN_DIR [RUN_DIR ...] [-o FILE]``.
+
+One line per run: the mean over seeds of the evaluation return (from
+``eval.jsonl``) against env steps, with a band of one standard error of the
+mean over seeds. Writes ``learning_curves.png`` in the first run directory
+unless ``-o`` says otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections import defaultdict
+
+import numpy as np
+
+from d2ac_jax.run_log import read_jsonl
+
+__all__ = ["curve", "plot_runs", "main"]
+
+
+def curve(run_dir: str, metric: str = "return_mean", stream: str = "eval"):
+    """``(env_steps [T], mean [T], sem [T], num_seeds)`` over the seeds of one run."""
+    rows = read_jsonl(os.path.join(run_dir, f"{stream}.jsonl"))
+    if not rows:
+        raise ValueError(f"{run_dir}: no {stream}.jsonl rows; is it a d2ac-jax run directory?")
+    by_step = defaultdict(list)
+    for r in rows:
+        if r.get(metric) is not None:
+            by_step[r["env_steps"]].append(r[metric])
+    steps = np.array(sorted(by_step))
+    vals = [np.asarray(by_step[s], dtype=np.float64) for s in steps]
+    mean = np.array([v.mean() for v in vals])
+    sem = np.array([v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0 for v in vals])
+    return steps, mean, sem, max(v.size for v in vals)
+
+
+def _label(run_dir: str) -> str:
+    import yaml
+
+    path = os.path.join(run_dir, "config.yaml")
+    if os.path.exists(path):
+        with open(path) as f:
+            c = yaml.safe_load(f)
+        delay = c["obs_delay"] if c.get("action_delay", "none") == "none" else f"{c['obs_delay']}+{c['action_delay']}"
+        return f"{c['algo']} {c['env']} {delay}"
+    return os.path.basename(os.path.normpath(run_dir))
+
+
+def plot_runs(run_dirs: list[str], out: str, metric: str = "return_mean", title: str | None = None) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for run_dir in run_dirs:
+        steps, mean, sem, seeds = curve(run_dir, metric)
+        line, = ax.plot(steps, mean, label=f"{_label(run_dir)} ({seeds} seed{'s' if seeds > 1 else ''})")
+        ax.fill_between(steps, mean - sem, mean + sem, color=line.get_color(), alpha=0.25, linewidth=0)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("evaluation return (mean ± s.e.m. over seeds)")
+    ax.set_title(title or "learning curves")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m d2ac_jax.plot", description=__doc__.splitlines()[0])
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("-o", "--out", help="PNG path (default: RUN_DIR/learning_curves.png of the first run)")
+    p.add_argument("--metric", default="return_mean", help="eval.jsonl column to plot")
+    p.add_argument("--title")
+    args = p.parse_args(argv)
+    out = args.out or os.path.join(args.runs[0], "learning_curves.png")
+    try:
+        plot_runs(args.runs, out, args.metric, args.title)
+    except (ValueError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,112 @@
+"""Per-seed metrics of a run: JSONL, CSV and TensorBoard event files.
+
+Files under the run directory::
+
+    train.jsonl / train.csv   one row per seed per logged chunk
+    eval.jsonl  / eval.csv    one row per seed per evaluation
+    tb/seed_<i>/              TensorBoard events (tensorboardX)
+
+Every row has ``seed``, ``env_steps``, ``updates`` and ``wall_time`` (s since
+the run started, summed over resumes). On resume, rows past the restored
+checkpoint are dropped so no step is logged twice.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from typing import Mapping
+
+import numpy as np
+
+__all__ = ["RunLog", "read_jsonl"]
+
+STREAMS = ("train", "eval")
+
+
+def _clean(v):
+    v = float(v)
+    return None if math.isnan(v) else v
+
+
+def read_jsonl(path: str) -> list[dict]:
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+class RunLog:
+    def __init__(self, directory: str, num_seeds: int, tensorboard: bool = True, purge_step: int | None = None):
+        self.directory = directory
+        self.num_seeds = num_seeds
+        os.makedirs(directory, exist_ok=True)
+        self._writers = None
+        if tensorboard:
+            from tensorboardX import SummaryWriter
+
+            self._writers = [SummaryWriter(os.path.join(directory, "tb", f"seed_{i}"), purge_step=purge_step) for i in range(num_seeds)]
+
+    def truncate_after(self, env_steps: int) -> None:
+        """Drops rows logged after ``env_steps`` (the checkpoint a resume starts from)."""
+        for stream in STREAMS:
+            rows = [r for r in read_jsonl(self._path(stream, "jsonl")) if r["env_steps"] <= env_steps]
+            self._rewrite(stream, rows)
+
+    def write(self, stream: str, env_steps: int, updates: int, wall_time: float,
+              metrics: Mapping[str, np.ndarray]) -> None:
+        """``metrics``: name -> array ``[num_seeds]``."""
+        rows = []
+        for seed in range(self.num_seeds):
+            row = {"seed": seed, "env_steps": int(env_steps), "updates": int(updates),
+                   "wall_time": round(float(wall_time), 3)}
+            row.update({k: _clean(np.asarray(v).reshape(-1)[seed]) for k, v in sorted(metrics.items())})
+            rows.append(row)
+            if self._writers:
+                for k, v in row.items():
+                    if k not in ("seed", "env_steps") and v is not None:
+                        self._writers[seed].add_scalar(f"{stream}/{k}", v, env_steps)
+        with open(self._path(stream, "jsonl"), "a") as f:
+            for row in rows:
+                f.write(json.dumps(row) + "\n")
+        self._append_csv(stream, rows)
+
+    def flush(self) -> None:
+        for w in self._writers or ():
+            w.flush()
+
+    def close(self) -> None:
+        for w in self._writers or ():
+            w.close()
+
+    def _path(self, stream: str, ext: str) -> str:
+        return os.path.join(self.directory, f"{stream}.{ext}")
+
+    def _append_csv(self, stream: str, rows: list[dict]) -> None:
+        path = self._path(stream, "csv")
+        new = not os.path.exists(path)
+        if not new:
+            with open(path) as f:
+                header = next(csv.reader(f), None)
+            if header != list(rows[0]):  # columns changed: rewrite from the JSONL, the full record
+                self._rewrite(stream, read_jsonl(self._path(stream, "jsonl")), jsonl=False)
+                return
+        with open(path, "a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            if new:
+                w.writeheader()
+            w.writerows(rows)
+
+    def _rewrite(self, stream: str, rows: list[dict], jsonl: bool = True) -> None:
+        if jsonl:
+            with open(self._path(stream, "jsonl"), "w") as f:
+                for row in rows:
+                    f.write(json.dumps(row) + "\n")
+        fields = list(dict.fromkeys(k for row in rows for k in row))
+        with open(self._path(stream, "csv"), "w", newline="") as f:
+            if fields:
+                w = csv.DictWriter(f, fieldnames=fields)
+                w.writeheader()
+                w.writerows(rows)

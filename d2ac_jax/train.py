@@ -1,0 +1,337 @@
+"""Command-line trainer: ``python -m d2ac_jax.train --env hopper --delay uniform``.
+
+Runs ``--seeds`` seeds as one vmapped program in compiled chunks of
+``log_every`` env steps; between chunks it logs, evaluates, checkpoints and
+watches for NaN, SIGINT/SIGTERM and ``--time-limit``. Exit codes: 0 finished
+(or stopped at ``--time-limit``, resumable), 1 NaN/Inf in the run, 2 bad
+input, 130/143 stopped by SIGINT/SIGTERM after saving a checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import math
+import os
+import signal
+import sys
+import time
+
+EXIT_OK, EXIT_NAN, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
+# Keys that may change when resuming: they do not change the state's shapes or the update.
+RESUMABLE_KEYS = ("total_steps", "eval_every", "eval_episodes", "eval_undelayed", "checkpoint_every",
+                  "keep_checkpoints", "log_every")
+REPO_CONFIGS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
+
+
+class UsageError(ValueError):
+    """Bad command-line input; reported in one line."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m d2ac_jax.train",
+        description="Train D2AC or a baseline under random observation/action delays.",
+        epilog="Delay specs: none, gamma, uniform, double_gaussian, constant:K, file:PATH. "
+               "Exit codes: 0 done or --time-limit reached, 1 NaN/Inf, 2 bad input, 130/143 interrupted.")
+    p.add_argument("--env", help="hopper, walker2d, ant, humanoid, reacher, halfcheetah (or toy: point, counter)")
+    p.add_argument("--algo", choices=["d2ac", "dsac", "sac", "sac_sdr"])
+    p.add_argument("--delay", help="observation delay spec (the paper's setting); same as --obs-delay")
+    p.add_argument("--obs-delay", help="observation delay spec")
+    p.add_argument("--action-delay", help="action delay spec")
+    p.add_argument("--seeds", type=int, help="number of seeds trained together (vmapped, sharded over devices)")
+    p.add_argument("--seed", type=int, help="base seed")
+    p.add_argument("--total-steps", type=int, help="environment steps per seed, warm-up included")
+    p.add_argument("--num-envs", type=int, help="parallel environments per seed")
+    p.add_argument("--config", help="YAML file of config keys (default: configs/<env>.yaml when it exists)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+    p.add_argument("--out", help="run directory (default: runs/<env>_<algo>_<delay>_<time>)")
+    p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
+    p.add_argument("--eval-every", type=int, help="env steps between evaluations")
+    p.add_argument("--checkpoint-every", type=int, help="env steps between checkpoints")
+    p.add_argument("--time-limit", type=float, metavar="SECONDS",
+                   help="save a checkpoint and stop (resumable) before this much wall time has passed")
+    p.add_argument("--no-tensorboard", action="store_true", help="skip TensorBoard event files")
+    return p
+
+
+def _flag_values(args) -> dict:
+    """Config keys set by explicit flags."""
+    obs_delay = args.obs_delay if args.obs_delay is not None else args.delay
+    if args.obs_delay is not None and args.delay is not None and args.obs_delay != args.delay:
+        raise UsageError("--delay and --obs-delay disagree; give one of them")
+    mapping = {"env": args.env, "algo": args.algo, "obs_delay": obs_delay, "action_delay": args.action_delay,
+               "num_seeds": args.seeds, "seed": args.seed, "total_steps": args.total_steps,
+               "num_envs": args.num_envs, "eval_every": args.eval_every, "checkpoint_every": args.checkpoint_every}
+    return {k: v for k, v in mapping.items() if v is not None}
+
+
+def resolve_config(args):
+    """The run's TrainConfig from (resume dir |) config file, flags and --set, validated."""
+    from d2ac_jax import config as config_lib
+
+    flags = _flag_values(args)
+    if args.resume:
+        saved = os.path.join(args.resume, "config.yaml")
+        if not os.path.isfile(saved):
+            raise UsageError(f"--resume {args.resume}: no config.yaml there; is it a d2ac-jax run directory?")
+        base = config_lib.load_yaml(saved)
+        cfg = config_lib.apply_overrides(config_lib.from_dict(flags, base), args.set)
+        changed = sorted(k for k in base.to_dict() if getattr(cfg, k) != getattr(base, k) and k not in RESUMABLE_KEYS)
+        if changed:
+            raise UsageError(f"--resume: cannot change {', '.join(changed)} of an existing run "
+                             f"(only {', '.join(RESUMABLE_KEYS)} may change)")
+        return cfg
+    env = flags.get("env", "hopper")
+    path = args.config
+    if path is None and os.path.isfile(os.path.join(REPO_CONFIGS, f"{env}.yaml")):
+        path = os.path.join(REPO_CONFIGS, f"{env}.yaml")
+    base = config_lib.load_yaml(path) if path else config_lib.TrainConfig()
+    return config_lib.apply_overrides(config_lib.from_dict(flags, base), args.set)
+
+
+def default_out_dir(cfg) -> str:
+    delay = cfg.obs_delay if cfg.action_delay == "none" else f"{cfg.obs_delay}+{cfg.action_delay}"
+    delay = delay.replace(":", "").replace("/", "_")
+    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return os.path.join("runs", f"{cfg.env}_{cfg.algo}_{delay}_{stamp}")
+
+
+@dataclasses.dataclass
+class Schedule:
+    """Where the run stands, in iterations (vector steps after warm-up) and env steps."""
+
+    chunk_iterations: int
+    total_iterations: int
+    warmup_env_steps: int
+    num_envs: int
+    updates_per_step: int
+
+    @classmethod
+    def of(cls, cfg) -> "Schedule":
+        chunk = max(1, cfg.log_every // cfg.num_envs)
+        warm = cfg.warmup_iterations * cfg.num_envs
+        iters = math.ceil(max(0, cfg.total_steps - warm) / cfg.num_envs)
+        return cls(chunk, math.ceil(iters / chunk) * chunk, warm, cfg.num_envs, cfg.updates_per_step)
+
+    def env_steps(self, iterations: int) -> int:
+        return self.warmup_env_steps + iterations * self.num_envs
+
+    def updates(self, iterations: int) -> int:
+        return iterations * self.updates_per_step
+
+
+class _StopFlag:
+    """First SIGINT/SIGTERM: stop at the end of the chunk; a second SIGINT: stop now."""
+
+    def __init__(self):
+        self.signum = None
+        self._previous = {}
+
+    def __enter__(self):
+        for s in EXIT_SIGNAL:
+            self._previous[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._previous.items():
+            signal.signal(s, h)
+
+    def _handle(self, signum, frame):
+        if self.signum is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.signum = signum
+
+
+def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = None, tensorboard: bool = True,
+          console=None) -> int:
+    """Runs (or resumes) a training run in ``out_dir``; returns the exit code."""
+    import jax
+    import numpy as np
+    import yaml
+    from rich.console import Console
+
+    from d2ac_jax.checkpoint import Checkpointer
+    from d2ac_jax.evaluation import mean_and_sem
+    from d2ac_jax.run_log import RunLog
+    from d2ac_jax.sweep import make_sweep, seed_keys
+    from d2ac_jax.trainer import make_train
+
+    console = console or Console(stderr=True, soft_wrap=True)
+    started = time.time()
+    sched = Schedule.of(cfg)
+    os.makedirs(out_dir, exist_ok=True)
+    ckpt = Checkpointer(os.path.join(out_dir, "checkpoints"), keep=cfg.keep_checkpoints)
+    if not resume and ckpt.latest_step() is not None:
+        raise UsageError(f"{out_dir} already holds a run; continue it with --resume {out_dir} or pick another --out")
+    with open(os.path.join(out_dir, "config.yaml"), "w") as f:
+        yaml.safe_dump(cfg.to_dict(), f, sort_keys=False)
+
+    trainer = make_train(cfg)
+    sweep = make_sweep(trainer, cfg.num_seeds, sched.chunk_iterations)
+    keys = seed_keys(cfg.seed, cfg.num_seeds)
+    device = jax.devices()[0]
+    console.print(f"[bold]d2ac-jax[/] {cfg.algo} on {cfg.env}, obs delay {cfg.obs_delay}, action delay "
+                  f"{cfg.action_delay}; {cfg.num_seeds} seed(s) x {cfg.num_envs} envs on {sweep.devices} "
+                  f"{device.platform} device(s) ({device.device_kind}), jax {jax.__version__}")
+
+    progress_meta = {"iterations": 0, "wall_time": 0.0, "next_eval": 0, "next_checkpoint": cfg.checkpoint_every}
+    t0 = time.time()
+    if resume:
+        step = ckpt.latest_step()
+        if step is None:
+            raise UsageError(f"--resume {out_dir}: no checkpoint to resume from")
+        state, meta = ckpt.restore(sweep.abstract_state(keys))
+        progress_meta.update(meta["progress"])
+        console.print(f"resumed from env step {step} ({ckpt.directory}/{step})")
+    else:
+        state = sweep.init(keys)
+        jax.block_until_ready(state)
+    console.print(f"initialised and warmed up ({sched.warmup_env_steps} random env steps per seed) "
+                  f"in {time.time() - t0:.1f} s")
+    iterations = progress_meta["iterations"]
+    log = RunLog(out_dir, cfg.num_seeds, tensorboard=tensorboard,
+                 purge_step=sched.env_steps(iterations) if resume else None)
+    if resume:
+        log.truncate_after(sched.env_steps(iterations))
+
+    t0 = time.time()
+    run = sweep.run.lower(state).compile()
+    console.print(f"compiled a chunk of {sched.chunk_iterations} iterations "
+                  f"({sched.chunk_iterations * cfg.num_envs} env steps, "
+                  f"{sched.updates(sched.chunk_iterations)} updates per seed) in {time.time() - t0:.1f} s")
+
+    wall_before = progress_meta["wall_time"] - (time.time() - started)
+    last_eval = {"text": "-"}
+
+    def wall() -> float:
+        return wall_before + (time.time() - started)
+
+    def save(reason: str):
+        env_steps = sched.env_steps(iterations)
+        meta = {"config": cfg.to_dict(), "progress": {**progress_meta, "iterations": iterations,
+                                                      "wall_time": wall()}}
+        ckpt.save(env_steps, state, meta)
+        console.print(f"checkpoint ({reason}) at env step {env_steps}: {ckpt.directory}/{env_steps}")
+
+    def evaluate():
+        env_steps = sched.env_steps(iterations)
+        eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, env_steps))(seed_keys(cfg.seed + 1_000_003,
+                                                                                  cfg.num_seeds))
+        returns = np.asarray(jax.device_get(sweep.evaluate(state.agent.policy_params, eval_keys)))
+        metrics = {"return_mean": returns.mean(axis=1),
+                   "return_sem": returns.std(axis=1, ddof=1) / np.sqrt(returns.shape[1])
+                   if returns.shape[1] > 1 else np.zeros(cfg.num_seeds)}
+        if sweep.evaluate_undelayed is not None:
+            undelayed = np.asarray(jax.device_get(sweep.evaluate_undelayed(state.agent.policy_params, eval_keys)))
+            metrics["undelayed_return_mean"] = undelayed.mean(axis=1)
+        log.write("eval", env_steps, sched.updates(iterations), wall(), metrics)
+        mean, sem = mean_and_sem(metrics["return_mean"])
+        last_eval["text"] = f"{mean:.1f} ± {sem:.1f}"
+        last_eval["per_seed"] = metrics["return_mean"].tolist()
+        return mean, sem
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    columns = [TextColumn("[progress.description]{task.description}"), BarColumn(),
+               TextColumn("{task.completed:,.0f}/{task.total:,.0f} env steps"),
+               TextColumn("{task.fields[rates]}"), TextColumn("eval {task.fields[eval]}"),
+               TimeElapsedColumn(), TimeRemainingColumn()]
+    code = EXIT_OK
+    with _StopFlag() as stop, Progress(*columns, console=console, disable=not console.is_terminal) as bar:
+        task = bar.add_task("training", total=sched.env_steps(sched.total_iterations),
+                            completed=sched.env_steps(iterations), rates="", eval="-")
+        if iterations == 0 and not resume:
+            evaluate()
+            progress_meta["next_eval"] = sched.env_steps(0)
+        chunk_seconds = 0.0
+        while iterations < sched.total_iterations:
+            t0 = time.time()
+            new_state, metrics = run(state)
+            metrics = jax.device_get(metrics)
+            finite = np.asarray(jax.device_get(sweep.finite(new_state)))
+            chunk_seconds = time.time() - t0
+            losses_ok = np.all([np.isfinite(metrics[k]) for k in ("critic_loss", "policy_loss")], axis=0)
+            bad = np.flatnonzero(~(finite & losses_ok))
+            if bad.size:
+                first, last = sched.env_steps(iterations), sched.env_steps(iterations + sched.chunk_iterations)
+                console.print(f"[red]error:[/] NaN or Inf in the losses or parameters of seed(s) "
+                              f"{bad.tolist()} between env steps {first} and {last} (update "
+                              f"{sched.updates(iterations)} to {sched.updates(iterations + sched.chunk_iterations)}); "
+                              f"stopped. The last good checkpoint is {ckpt.directory}/{ckpt.latest_step()}")
+                code = EXIT_NAN
+                break
+            state = new_state
+            iterations += sched.chunk_iterations
+            env_steps = sched.env_steps(iterations)
+            rate_env = sched.chunk_iterations * cfg.num_envs * cfg.num_seeds / chunk_seconds
+            rate_upd = sched.updates(sched.chunk_iterations) * cfg.num_seeds / chunk_seconds
+            log.write("train", env_steps, sched.updates(iterations), wall(),
+                      {**metrics, "env_steps_per_s": np.full(cfg.num_seeds, rate_env / cfg.num_seeds),
+                       "updates_per_s": np.full(cfg.num_seeds, rate_upd / cfg.num_seeds)})
+            finished = iterations >= sched.total_iterations
+            if env_steps >= progress_meta["next_eval"] + cfg.eval_every or finished:
+                mean, sem = evaluate()
+                progress_meta["next_eval"] = env_steps
+                if not console.is_terminal:
+                    console.print(f"env step {env_steps:,}: eval return {mean:.1f} ± {sem:.1f} over seeds; "
+                                  f"{rate_env:,.0f} env steps/s, {rate_upd:,.0f} updates/s (all seeds)")
+            bar.update(task, completed=env_steps, eval=last_eval["text"],
+                       rates=f"{rate_env:,.0f} env/s {rate_upd:,.0f} upd/s")
+            if finished:
+                save("final")
+                break
+            if env_steps >= progress_meta["next_checkpoint"]:
+                progress_meta["next_checkpoint"] = env_steps + cfg.checkpoint_every
+                save("periodic")
+            if stop.signum is not None:
+                save(signal.Signals(stop.signum).name)
+                console.print(f"stopped by {signal.Signals(stop.signum).name}; resume with "
+                              f"python -m d2ac_jax.train --resume {out_dir}")
+                code = EXIT_SIGNAL[stop.signum]
+                break
+            if time_limit is not None and (time.time() - started) + 2 * chunk_seconds > time_limit:
+                save("time limit")
+                console.print(f"time limit reached; resume with python -m d2ac_jax.train --resume {out_dir}")
+                break
+        log.flush()
+    log.close()
+
+    finished = iterations >= sched.total_iterations and code == EXIT_OK
+    summary = {"finished": finished, "env_steps": sched.env_steps(iterations), "updates": sched.updates(iterations),
+               "wall_time_s": round(wall(), 1), "eval_return_per_seed": last_eval.get("per_seed"),
+               "eval_return": last_eval["text"], "config": cfg.to_dict()}
+    with open(os.path.join(out_dir, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+    if finished:
+        console.print(f"done: {summary['env_steps']:,} env steps per seed in {summary['wall_time_s']} s; "
+                      f"final eval return {last_eval['text']}")
+    console.print(f"results in {out_dir}  (plot: python -m d2ac_jax.plot {out_dir})")
+    return code
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from d2ac_jax.checkpoint import CheckpointError
+    from d2ac_jax.config import ConfigError
+
+    try:
+        cfg = resolve_config(args)
+        out_dir = args.resume or args.out or default_out_dir(cfg)
+        if args.time_limit is not None and args.time_limit <= 0:
+            raise UsageError("--time-limit must be > 0 seconds")
+        return train(cfg, out_dir, resume=bool(args.resume), time_limit=args.time_limit,
+                     tensorboard=not args.no_tensorboard)
+    except (UsageError, ConfigError, CheckpointError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted twice: stopped without saving", file=sys.stderr)
+        return EXIT_SIGNAL[signal.SIGINT]
+
+
+if __name__ == "__main__":
+    sys.exit(main())
