@@ -418,7 +418,9 @@ def test_hopper_shapes_and_finite(hopper_run):
     assert out["applied"].shape == (T, N, 3) and out["history"].shape == (T, N, 13 + 6, 3)
     for k in ("obs", "reward", "raw_obs", "applied"):
         assert np.all(np.isfinite(out[k])), k
-    assert np.all((out["age"] >= 1) & (out["age"] <= 13))
+    done = out["done"] > 0
+    assert np.all(out["age"][done] == 0)  # auto-reset: the fresh obs, just produced
+    assert np.all((out["age"][~done] >= 1) & (out["age"][~done] <= 13))
 
 
 def test_hopper_delayed_obs_is_an_earlier_physics_obs(hopper_run):

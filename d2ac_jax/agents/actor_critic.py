@@ -86,8 +86,9 @@ def make_agent(config: AgentConfig) -> Agent:
         return AgentState(
             policy_params=policy_params,
             critic_params=critic_params,
-            target_policy_params=policy_params,
-            target_critic_params=critic_params,
+            # Copies, not aliases: callers donate the whole state.
+            target_policy_params=jax.tree.map(jnp.copy, policy_params),
+            target_critic_params=jax.tree.map(jnp.copy, critic_params),
             policy_opt=policy_tx.init(policy_params),
             critic_opt=critic_tx.init(critic_params),
             alpha_opt=alpha_tx.init(log_alpha),

@@ -1,0 +1,33 @@
+# ant: the official D2AC hyperparameters (shared/paper/official-implementation.md).
+# 1e6 updates at 20 env steps per update (2e7 env steps), as the official
+# 1e6 iterations x sample_batch_size 20; here spread over 2560 parallel envs
+# with 128 updates per vector step so one GPU runs it in minutes. On a CPU,
+# lower num_envs/updates_per_step together (e.g. --num-envs 20 --set updates_per_step=1).
+env: ant
+algo: d2ac
+obs_delay: none
+action_delay: none
+episode_length: 1000
+backend: mjx
+num_envs: 2560
+updates_per_step: 128
+total_steps: 20000000
+buffer_size: 1000000
+batch_size: 256
+warmup_steps: 10000
+hidden: [256, 256, 256]
+activation: gelu
+critic_lr: 0.0001
+policy_lr: 0.0001
+alpha_lr: 0.0003
+gamma: 0.99
+tau: 0.005
+init_log_alpha: 1.0
+policy_delay: 2
+td_bound: 1.0
+loss_stabiliser: 0.1
+target_noise_clip: 3.0
+eval_every: 500000
+eval_episodes: 10
+checkpoint_every: 2000000
+log_every: 256000

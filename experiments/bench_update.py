@@ -1,0 +1,96 @@
+"""Updates/s of the compiled learner: ``python experiments/bench_update.py``.
+
+Times ``n`` updates inside one jitted ``lax.scan`` on a synthetic batch
+(hopper-sized obs/action, the delay's window), after a warm-up call, for each
+algorithm and for ``--seeds`` vmapped seeds. Prints a markdown table with the
+device, JAX version and matmul precision.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+
+from d2ac_jax import delays
+from d2ac_jax.agents import make_agent
+from d2ac_jax.config import ALGORITHMS, TrainConfig
+
+
+def synthetic_batch(key, batch: int, window: int, obs: int, act: int) -> dict:
+    k = jax.random.split(key, 4)
+    return {
+        "obs": jax.random.normal(k[0], (batch, window, obs)),
+        "action": jax.random.uniform(k[1], (batch, window, act), minval=-1, maxval=1),
+        "reward": jax.random.normal(k[2], (batch, window)),
+        "terminal": jnp.zeros((batch, window)),
+        "episode_end": (jax.random.uniform(k[3], (batch, window)) < 0.01).astype(jnp.float32),
+        "next_obs": jax.random.normal(k[0], (batch, window, obs)),
+    }
+
+
+def time_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3, repeats=3):
+    """(seconds per update for all seeds together, compile seconds, window)."""
+    cfg = TrainConfig(algo=algo, obs_delay=delay, hidden=tuple(hidden), batch_size=batch)
+    agent = make_agent(cfg.agent(obs, act))
+    window = cfg.window
+    pmf = jnp.asarray(cfg.target_pmf, jnp.float32)
+    data = synthetic_batch(jax.random.PRNGKey(1), batch, window, obs, act)
+
+    def run(state, key):
+        def body(s, k):
+            return agent.update(s, data, k)[0], None
+        return jax.lax.scan(body, state, jax.random.split(key, n))[0]
+
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    states = jax.vmap(lambda k: agent.init(k, pmf))(keys)
+    fn = jax.jit(jax.vmap(run), donate_argnums=0)
+    t0 = time.perf_counter()
+    fn = fn.lower(states, keys).compile()
+    compile_s = time.perf_counter() - t0
+    states = fn(states, keys)
+    jax.block_until_ready(states)
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        states = fn(states, keys)
+        jax.block_until_ready(states)
+        best = min(best, time.perf_counter() - t0)
+    return best / n, compile_s, window
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--algos", default=",".join(ALGORITHMS))
+    p.add_argument("--delay", default="uniform")
+    p.add_argument("--updates", type=int, default=2000)
+    p.add_argument("--seeds", default="1,8")
+    p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--hidden", default="256,256,256")
+    p.add_argument("--json")
+    args = p.parse_args()
+    dev = jax.devices()[0]
+    prec = jax.config.jax_default_matmul_precision or "default"
+    print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}, matmul precision {prec}")
+    print("| algo | delay | window | seeds | us/update (all seeds) | updates/s per seed | compile s |")
+    print("|---|---|---|---|---|---|---|")
+    rows = []
+    for algo in args.algos.split(","):
+        for seeds in map(int, args.seeds.split(",")):
+            sec, comp, window = time_updates(algo, args.delay, args.updates, seeds, args.batch,
+                                             [int(h) for h in args.hidden.split(",")])
+            rows.append({"algo": algo, "delay": args.delay, "window": window, "seeds": seeds,
+                         "us_per_update": sec * 1e6, "updates_per_s_per_seed": 1 / sec,
+                         "compile_s": comp, "device": dev.device_kind, "jax": jax.__version__, "precision": prec})
+            print(f"| {algo} | {args.delay} | {window} | {seeds} | {sec * 1e6:.0f} | {1 / sec:,.0f} | {comp:.1f} |",
+                  flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
