@@ -28,7 +28,7 @@ bench: $(STAMP)
 	$(PY) experiments/bench_env.py $(ARGS)
 
 train: $(STAMP)
-	$(PY) -m d2ac_jax.train $(ARGS)
+	$(PY) -m d2ac_jax.train --config configs/quickstart.yaml $(ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -111,18 +111,48 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
         # Warm-up episodes are not the policy's: start the statistics afresh.
         return state
 
+    policy_delay = config.policy_delay
+    grouped = config.updates_per_step % policy_delay == 0
+
+    def update_many(agent_state: AgentState, buf, key: jax.Array):
+        """``updates_per_step`` updates on fresh batches; metrics stacked per scan step.
+
+        When ``updates_per_step`` is a multiple of ``policy_delay`` every
+        iteration starts on a step that is a multiple of it, so the actor
+        step's place is known statically: each scan step runs ``policy_delay``
+        critic steps and then the actor step, with no cond (a cond becomes a
+        select running both branches under a vmap over seeds). Same schedule
+        as ``agent.update``, which is used otherwise.
+        """
+        def sample(k):
+            return buffer_lib.sample(buf, k, config.batch_size, window)
+
+        if not grouped:
+            def one(s, k):
+                sample_key, step_key = jax.random.split(k)
+                return agent.update(s, sample(sample_key), step_key)
+
+            return jax.lax.scan(one, agent_state, jax.random.split(key, config.updates_per_step))
+
+        def group(s, k):
+            keys = jax.random.split(k, 2 * policy_delay + 1)
+            critic_metrics = []
+            for i in range(policy_delay):
+                batch = sample(keys[2 * i])
+                s, m = agent.critic_step(s, batch, keys[2 * i + 1])
+                critic_metrics.append(m)
+            s, actor_metrics = agent.actor_step(s, batch["obs"][:, 0], keys[-1])
+            summed = jax.tree.map(lambda *x: sum(x), *critic_metrics)
+            return s, {**summed, **actor_metrics, "actor_updates": jnp.ones((), jnp.float32)}
+
+        return jax.lax.scan(group, agent_state, jax.random.split(key, config.updates_per_step // policy_delay))
+
     def iteration(state: TrainState, _):
         key, act_key, update_key = jax.random.split(state.key, 3)
         action = agent.act(state.agent.policy_params, state.env.obs, act_key)
         state, episodes = env_step(state.replace(key=key), action)
 
-        def one_update(agent_state, k):
-            sample_key, step_key = jax.random.split(k)
-            batch = buffer_lib.sample(state.buffer, sample_key, config.batch_size, window)
-            return agent.update(agent_state, batch, step_key)
-
-        agent_state, metrics = jax.lax.scan(one_update, state.agent,
-                                            jax.random.split(update_key, config.updates_per_step))
+        agent_state, metrics = update_many(state.agent, state.buffer, update_key)
         state = state.replace(agent=agent_state, iterations=state.iterations + 1)
         return state, (jax.tree.map(jnp.sum, metrics), episodes)
 
