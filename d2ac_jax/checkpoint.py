@@ -6,7 +6,9 @@ counters and, by default, the replay buffer) plus JSON metadata: the config,
 the env-step counter and a structural signature of the state. orbax writes
 each step into a temporary directory and renames it when complete, so a crash
 mid-write leaves the previous checkpoint intact; only the last ``keep`` are
-kept.
+kept. Next to each step, ``d2ac_checksums.json`` records the size and CRC-32
+of every file written, so a damaged checkpoint is refused with a clear message
+before orbax reads it.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import zlib
 from typing import Any
 
 import jax
@@ -22,6 +25,8 @@ import orbax.checkpoint as ocp
 __all__ = ["CheckpointError", "Checkpointer", "state_signature"]
 
 FORMAT_VERSION = 1
+CHECKSUM_FILE = "d2ac_checksums.json"
+_ITEMS = ("state", "meta")
 
 
 class CheckpointError(RuntimeError):
@@ -33,6 +38,59 @@ def state_signature(state: Any) -> str:
     leaves, treedef = jax.tree.flatten(state)
     desc = str(treedef) + "|" + ";".join(f"{x.shape}:{x.dtype}" for x in leaves)
     return hashlib.sha256(desc.encode()).hexdigest()[:16]
+
+
+def _drop_empty(tree: Any) -> Any:
+    """``tree`` with zero-size leaves (e.g. the action history without delays) replaced by None.
+
+    orbax refuses to save arrays of zero size; they carry no data, so they are
+    left out and rebuilt from the target structure on restore.
+    """
+    return jax.tree.map(lambda x: None if x.size == 0 else x, tree)
+
+
+def _fill_empty(restored: Any, like: Any) -> Any:
+    """Puts back the zero-size leaves that :func:`_drop_empty` left out, shaped as in ``like``."""
+    import jax.numpy as jnp
+
+    leaves, treedef = jax.tree.flatten(like)
+    kept = iter(jax.tree.leaves(restored))
+    out = []
+    for leaf in leaves:
+        if leaf.size == 0:
+            sharding = getattr(leaf, "sharding", None)
+            out.append(jnp.zeros(leaf.shape, leaf.dtype, device=sharding) if sharding is not None
+                       else jnp.zeros(leaf.shape, leaf.dtype))
+        else:
+            out.append(next(kept))
+    return jax.tree.unflatten(treedef, out)
+
+
+def _restore_target(x: Any) -> jax.ShapeDtypeStruct:
+    """Shape, dtype and sharding to restore a leaf into; unsharded leaves go to the default device.
+
+    Without a sharding orbax would reuse the saved one and refuse a checkpoint
+    written on another device count (e.g. seeds sharded over 2 devices, resumed on 1).
+    """
+    s = ocp.utils.to_shape_dtype_struct(x)
+    if getattr(s, "sharding", None) is None:
+        s = jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=jax.sharding.SingleDeviceSharding(jax.devices()[0]))
+    return s
+
+
+def _file_checksums(step_dir: str) -> dict[str, list[int]]:
+    """``relative path -> [size, crc32]`` of every file of the step's items."""
+    out = {}
+    for item in _ITEMS:
+        for root, _, files in os.walk(os.path.join(step_dir, item)):
+            for name in files:
+                path = os.path.join(root, name)
+                crc = 0
+                with open(path, "rb") as f:
+                    while chunk := f.read(1 << 24):
+                        crc = zlib.crc32(chunk, crc)
+                out[os.path.relpath(path, step_dir)] = [os.path.getsize(path), crc]
+    return out
 
 
 class Checkpointer:
@@ -51,9 +109,40 @@ class Checkpointer:
 
     def save(self, step: int, state: Any, metadata: dict) -> None:
         meta = {**metadata, "format_version": FORMAT_VERSION, "signature": state_signature(state), "step": step}
-        self._manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(state),
+        self._manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(_drop_empty(state)),
                                                          meta=ocp.args.JsonSave(meta)), force=True)
         self._manager.wait_until_finished()
+        step_dir = os.path.join(self.directory, str(step))
+        tmp = os.path.join(step_dir, CHECKSUM_FILE + ".tmp")
+        with open(tmp, "w") as f:
+            json.dump(_file_checksums(step_dir), f)
+        os.replace(tmp, os.path.join(step_dir, CHECKSUM_FILE))
+
+    def verify(self, step: int | None = None) -> None:
+        """Raises CheckpointError if a file of the checkpoint changed since it was saved.
+
+        Checkpoints without a checksum file (written before it existed, or cut
+        off between orbax's commit and the checksum write) are not checked.
+        """
+        step = self._resolve(step)
+        step_dir = os.path.join(self.directory, str(step))
+        path = os.path.join(step_dir, CHECKSUM_FILE)
+        if not os.path.exists(path):
+            return
+        try:
+            with open(path) as f:
+                want = json.load(f)
+            if not isinstance(want, dict):
+                raise ValueError("not a mapping")
+        except (OSError, ValueError) as e:
+            raise CheckpointError(f"checkpoint {step_dir} is corrupt: unreadable {CHECKSUM_FILE} ({e})") from None
+        have = _file_checksums(step_dir)
+        for rel, (size, crc) in sorted(want.items()):
+            if rel not in have:
+                raise CheckpointError(f"checkpoint {step_dir} is corrupt: {rel} is missing")
+            if have[rel] != [size, crc]:
+                raise CheckpointError(f"checkpoint {step_dir} is corrupt: {rel} changed since it was saved "
+                                      f"({have[rel][0]} bytes, saved {size}; checksum differs)")
 
     def metadata(self, step: int | None = None) -> dict:
         step = self._resolve(step)
@@ -68,6 +157,7 @@ class Checkpointer:
     def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict]:
         """Restores into the structure, shapes, dtypes and shardings of ``like``."""
         step = self._resolve(step)
+        self.verify(step)
         meta = self.metadata(step)
         if meta.get("format_version") != FORMAT_VERSION:
             raise CheckpointError(f"checkpoint {self.directory}/{step} has format version "
@@ -75,14 +165,14 @@ class Checkpointer:
         if meta.get("signature") != state_signature(like):
             raise CheckpointError(f"checkpoint {self.directory}/{step} does not match this run's state "
                                   "(different env, algorithm, delays, sizes or seed count?)")
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, like)
+        abstract = _drop_empty(jax.tree.map(_restore_target, like))
         try:
             restored = self._manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
                                                                            meta=ocp.args.JsonRestore()))
         except Exception as e:  # orbax raises many types for damaged files
             raise CheckpointError(f"checkpoint {self.directory}/{step} could not be read: "
                                   f"{type(e).__name__}: {str(e).splitlines()[0][:200]}") from None
-        return restored["state"], meta
+        return _fill_empty(restored["state"], like), meta
 
     def _resolve(self, step: int | None) -> int:
         if step is None:

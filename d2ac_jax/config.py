@@ -260,17 +260,36 @@ def from_dict(values: Mapping[str, Any], base: TrainConfig | None = None) -> Tra
     return dataclasses.replace(base or TrainConfig(), **values)
 
 
+def _yaml_load(text):
+    """``yaml.safe_load`` that also reads ``1e-4`` (no dot) as a float, as YAML 1.2 and Python do.
+
+    PyYAML follows YAML 1.1, where ``1e-4`` is the string ``'1e-4'``, so
+    ``--set critic_lr=1e-4`` would be refused as "expected float".
+    """
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float",
+                                 re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+                                 list("-+0123456789"))
+    return yaml.load(text, Loader=Loader)
+
+
 def load_yaml(path: str, base: TrainConfig | None = None) -> TrainConfig:
     """Reads a YAML mapping of config keys (see ``configs/``)."""
     import yaml
 
     try:
         with open(path) as f:
-            values = yaml.safe_load(f) or {}
+            values = _yaml_load(f) or {}
     except OSError as e:
         raise ConfigError(f"cannot read config file {path!r}: {e.strerror}") from None
     except yaml.YAMLError as e:
-        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+        raise ConfigError(f"{path}: not valid YAML: {' '.join(str(e).split())}") from None
     if not isinstance(values, dict):
         raise ConfigError(f"{path}: expected a mapping of config keys, got {type(values).__name__}")
     try:
@@ -289,7 +308,7 @@ def apply_overrides(config: TrainConfig, overrides: list[str]) -> TrainConfig:
         if not sep or not key.strip():
             raise ConfigError(f"--set expects key=value, got {item!r}")
         try:
-            values[key.strip()] = yaml.safe_load(raw)
+            values[key.strip()] = _yaml_load(raw)
         except yaml.YAMLError:
             raise ConfigError(f"--set {key}: cannot parse value {raw!r}") from None
     return from_dict(values, config)

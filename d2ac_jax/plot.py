@@ -29,6 +29,9 @@ def curve(run_dir: str, metric: str = "return_mean", stream: str = "eval"):
     for r in rows:
         if r.get(metric) is not None:
             by_step[r["env_steps"]].append(r[metric])
+    if not by_step:
+        raise ValueError(f"{run_dir}: no {metric!r} values in {stream}.jsonl; "
+                         f"columns there: {', '.join(sorted(rows[0]))}")
     steps = np.array(sorted(by_step))
     vals = [np.asarray(by_step[s], dtype=np.float64) for s in steps]
     mean = np.array([v.mean() for v in vals])

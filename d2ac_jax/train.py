@@ -31,8 +31,15 @@ class UsageError(ValueError):
     """Bad command-line input; reported in one line."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the one-line ``error:`` report (exit 2) the rest of the CLI uses."""
+
+    def error(self, message):
+        self.exit(EXIT_BAD_INPUT, f"error: {message} (see python -m d2ac_jax.train --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="python -m d2ac_jax.train",
         description="Train D2AC or a baseline under random observation/action delays.",
         epilog="Delay specs: none, gamma, uniform, double_gaussian, constant:K, file:PATH. "
@@ -149,6 +156,14 @@ class _StopFlag:
 def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = None, tensorboard: bool = True,
           console=None) -> int:
     """Runs (or resumes) a training run in ``out_dir``; returns the exit code."""
+    # The handlers are in place before anything compiles, so a signal that comes
+    # during set-up also stops cleanly (with a checkpoint) after the first chunk.
+    with _StopFlag() as stop:
+        return _train(cfg, out_dir, resume, time_limit, tensorboard, console, stop)
+
+
+def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboard: bool, console,
+           stop: _StopFlag) -> int:
     import jax
     import numpy as np
     import yaml
@@ -165,8 +180,10 @@ def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = No
     sched = Schedule.of(cfg)
     os.makedirs(out_dir, exist_ok=True)
     ckpt = Checkpointer(os.path.join(out_dir, "checkpoints"), keep=cfg.keep_checkpoints)
-    if not resume and ckpt.latest_step() is not None:
+    if not resume and (ckpt.latest_step() is not None or os.path.exists(os.path.join(out_dir, "config.yaml"))):
         raise UsageError(f"{out_dir} already holds a run; continue it with --resume {out_dir} or pick another --out")
+    if resume and ckpt.latest_step() is None:
+        raise UsageError(f"--resume {out_dir}: no checkpoint to resume from")
     with open(os.path.join(out_dir, "config.yaml"), "w") as f:
         yaml.safe_dump(cfg.to_dict(), f, sort_keys=False)
 
@@ -182,8 +199,6 @@ def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = No
     t0 = time.time()
     if resume:
         step = ckpt.latest_step()
-        if step is None:
-            raise UsageError(f"--resume {out_dir}: no checkpoint to resume from")
         state, meta = ckpt.restore(sweep.abstract_state(keys))
         progress_meta.update(meta["progress"])
         console.print(f"resumed from env step {step} ({ckpt.directory}/{step})")
@@ -195,8 +210,10 @@ def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = No
     iterations = progress_meta["iterations"]
     log = RunLog(out_dir, cfg.num_seeds, tensorboard=tensorboard,
                  purge_step=sched.env_steps(iterations) if resume else None)
+    last_eval = {"text": "-"}
     if resume:
         log.truncate_after(sched.env_steps(iterations))
+        pass
 
     t0 = time.time()
     run = sweep.run.lower(state).compile()
@@ -205,13 +222,16 @@ def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = No
                   f"{sched.updates(sched.chunk_iterations)} updates per seed) in {time.time() - t0:.1f} s")
 
     wall_before = progress_meta["wall_time"] - (time.time() - started)
-    last_eval = {"text": "-"}
+    saved_at = {"env_steps": ckpt.latest_step() if resume else None}
 
     def wall() -> float:
         return wall_before + (time.time() - started)
 
     def save(reason: str):
         env_steps = sched.env_steps(iterations)
+        if False:  # this state is already saved (e.g. periodic, then a signal)
+            return
+        saved_at["env_steps"] = env_steps
         meta = {"config": cfg.to_dict(), "progress": {**progress_meta, "iterations": iterations,
                                                       "wall_time": wall()}}
         ckpt.save(env_steps, state, meta)
@@ -241,7 +261,7 @@ def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = No
                TextColumn("{task.fields[rates]}"), TextColumn("eval {task.fields[eval]}"),
                TimeElapsedColumn(), TimeRemainingColumn()]
     code = EXIT_OK
-    with _StopFlag() as stop, Progress(*columns, console=console, disable=not console.is_terminal) as bar:
+    with Progress(*columns, console=console, disable=not console.is_terminal) as bar:
         task = bar.add_task("training", total=sched.env_steps(sched.total_iterations),
                             completed=sched.env_steps(iterations), rates="", eval="-")
         if iterations == 0 and not resume:
@@ -261,7 +281,8 @@ def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = No
                 console.print(f"[red]error:[/] NaN or Inf in the losses or parameters of seed(s) "
                               f"{bad.tolist()} between env steps {first} and {last} (update "
                               f"{sched.updates(iterations)} to {sched.updates(iterations + sched.chunk_iterations)}); "
-                              f"stopped. The last good checkpoint is {ckpt.directory}/{ckpt.latest_step()}")
+                              f"stopped. " + (f"The last good checkpoint is {ckpt.directory}/{ckpt.latest_step()}"
+                                              if ckpt.latest_step() is not None else "No checkpoint was saved yet."))
                 code = EXIT_NAN
                 break
             state = new_state
@@ -313,6 +334,20 @@ def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = No
     return code
 
 
+def _last_eval(out_dir: str) -> dict:
+    """The newest evaluation in ``eval.jsonl`` (for the summary of a resumed run)."""
+    from d2ac_jax.evaluation import mean_and_sem
+    from d2ac_jax.run_log import read_jsonl
+
+    rows = [r for r in read_jsonl(os.path.join(out_dir, "eval.jsonl")) if r.get("return_mean") is not None]
+    if not rows:
+        return {}
+    step = max(r["env_steps"] for r in rows)
+    per_seed = [r["return_mean"] for r in sorted(rows, key=lambda r: r["seed"]) if r["env_steps"] == step]
+    mean, sem = mean_and_sem(per_seed)
+    return {"text": f"{mean:.1f} ± {sem:.1f}", "per_seed": per_seed}
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from d2ac_jax.checkpoint import CheckpointError
@@ -326,7 +361,7 @@ def main(argv=None) -> int:
         return train(cfg, out_dir, resume=bool(args.resume), time_limit=args.time_limit,
                      tensorboard=not args.no_tensorboard)
     except (UsageError, ConfigError, CheckpointError) as e:
-        print(f"error: {e}", file=sys.stderr)
+        print("error: " + " ".join(str(e).split()), file=sys.stderr)  # one line
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("interrupted twice: stopped without saving", file=sys.stderr)

@@ -413,7 +413,8 @@ def hopper_run():
 
 def test_hopper_shapes_and_finite(hopper_run):
     env, s0, acts, out, N, T = hopper_run
-    assert env.observation_size == 11 and env.action_size == 3
+    # (env.observation_size would run an eager MJX reset in brax: read shapes instead.)
+    assert env.action_size == 3
     assert out["obs"].shape == (T, N, 11) and out["reward"].shape == (T, N)
     assert out["applied"].shape == (T, N, 3) and out["history"].shape == (T, N, 13 + 6, 3)
     for k in ("obs", "reward", "raw_obs", "applied"):
@@ -448,3 +449,16 @@ def test_hopper_delayed_obs_is_an_earlier_physics_obs(hopper_run):
                 continue
             ages = [t - s for s in range(t + 1) if np.array_equal(acts[s, k], a)]
             assert len(ages) == 1 and 1 <= ages[0] <= 6
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(name="hoper"), "unknown env"),
+    (dict(name="counter", num_envs=0), "num_envs"),
+    (dict(name="counter", episode_length=0), "episode_length"),
+    (dict(name="counter", obs_delay="gama"), "accepted delay specs"),
+    (dict(name="counter", action_delay="constant:-2"), ">= 0"),
+    (dict(name="hopper", backend="physx"), "unknown backend"),
+])
+def test_make_env_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make_env(**kwargs)

@@ -79,16 +79,25 @@ def test_sdr_target_matches_official_formula_without_episode_ends():
     np.testing.assert_allclose(got, want, rtol=2e-5, atol=2e-4)
 
 
-@given(r=st.floats(-100, 100, width=32), v=st.floats(-100, 100, width=32), term=st.booleans(),
-       trunc=st.booleans(), gamma=st.floats(0.0, 1.0, width=32, exclude_max=True))
+def ftz(x):
+    """XLA on CPU flushes float32 subnormals to zero."""
+    return np.float32(0) if abs(x) < np.finfo(np.float32).tiny else x
+
+
+finite32 = dict(width=32, allow_subnormal=False)
+
+
+@given(r=st.floats(-100, 100, **finite32), v=st.floats(-100, 100, **finite32), term=st.booleans(),
+       trunc=st.booleans(), gamma=st.floats(0.0, 1.0, exclude_max=True, **finite32))
 @settings(max_examples=60, deadline=None)
 def test_no_delay_reduces_to_one_step_soft_target(r, v, term, trunc, gamma):
     end = term or trunc
     f32 = np.float32
     got = sdr.sdr_target(jnp.array([r], jnp.float32), jnp.array([term], jnp.float32), jnp.array([end], jnp.float32),
                          jnp.array([v], jnp.float32), jnp.array([1.0], jnp.float32), gamma)
-    want = f32(r) + f32(gamma) * (f32(1) - f32(term)) * f32(v)
-    assert float(got) == float(want)  # the same float32 expression, bit for bit
+    # r + gamma (1 - terminal) v in float32, bit for bit (a truncation bootstraps: its flag is not used)
+    want = ftz(f32(r) + ftz(ftz(f32(gamma) * (f32(1) - f32(term))) * f32(v)))
+    assert float(got) == float(want)
     if term:
         assert float(got) == f32(r)  # termination: no bootstrap at all
 

@@ -1,0 +1,179 @@
+"""Env steps per second: raw brax MJX vs the delayed training env.
+
+For each batch size, both envs are stepped inside one jitted ``lax.scan`` of
+``--steps`` steps with constant zero actions:
+
+* raw: what ``brax.envs.create`` builds (``EpisodeWrapper`` + ``VmapWrapper`` +
+  brax ``AutoResetWrapper``) on the chosen backend (mjx);
+* delayed: ``d2ac_jax.envs.make_env(name, obs_delay=..., action_delay=...)``
+  (``DelayedEnv`` under vmap with its own auto-reset).
+
+Compilation (lower + compile) is timed separately; one warm-up call runs before
+the timed calls, each ended by ``block_until_ready``; the median over
+``--repeats`` calls is reported. ``steps/s`` counts env steps summed over the
+batch (``num_envs * steps / seconds``); overhead is ``t_delayed / t_raw - 1``.
+
+Examples::
+
+    python experiments/bench_env.py --quick                      # CPU smoke run (make bench)
+    python experiments/bench_env.py --num-envs 1,128,2048 --steps 1000 --obs-delay uniform \\
+        --out results/bench_env.md --json results/bench_env.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+from brax import envs as brax_envs
+from brax.envs.wrappers import training as brax_training
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+from d2ac_jax.envs import make_env  # noqa: E402
+
+QUICK_NUM_ENVS = "1,128"
+QUICK_STEPS = 25
+QUICK_REPEATS = 2
+
+
+def parse_args(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="hopper", help="brax env name (default hopper)")
+    p.add_argument("--backend", default="mjx", help="brax physics backend (default mjx)")
+    p.add_argument("--num-envs", default="1,128,2048", help="comma-separated batch sizes")
+    p.add_argument("--steps", type=int, default=1000, help="env steps per jitted scan")
+    p.add_argument("--repeats", type=int, default=3, help="timed calls per size (median reported)")
+    p.add_argument("--obs-delay", default="uniform", help="observation delay spec (d2ac_jax.delays.get)")
+    p.add_argument("--action-delay", default="none", help="action delay spec")
+    p.add_argument("--episode-length", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quick", action="store_true",
+                   help=f"CPU smoke run: --num-envs {QUICK_NUM_ENVS} --steps {QUICK_STEPS} "
+                        f"--repeats {QUICK_REPEATS} (overrides those flags)")
+    p.add_argument("--out", help="write the markdown table to this file")
+    p.add_argument("--json", help="write the results as JSON to this file")
+    args = p.parse_args(argv)
+    if args.quick:
+        args.num_envs, args.steps, args.repeats = QUICK_NUM_ENVS, QUICK_STEPS, QUICK_REPEATS
+    try:
+        args.sizes = [int(x) for x in args.num_envs.split(",") if x.strip()]
+    except ValueError:
+        p.error(f"--num-envs must be comma-separated integers, got {args.num_envs!r}")
+    if not args.sizes or min(args.sizes) < 1:
+        p.error("--num-envs needs at least one positive size")
+    if args.steps < 1 or args.repeats < 1:
+        p.error("--steps and --repeats must be >= 1")
+    return args
+
+
+def raw_env(name, backend, episode_length, num_envs):
+    """What brax.envs.create(name, episode_length, batch_size=num_envs, backend=...) builds."""
+    env = brax_envs.get_environment(name, backend=backend)
+    env = brax_training.EpisodeWrapper(env, episode_length, 1)
+    env = brax_training.VmapWrapper(env, batch_size=num_envs)
+    return brax_training.AutoResetWrapper(env)
+
+
+def initial_states(delayed, seed):
+    """(raw state, delayed state) from ONE compiled reset (an MJX reset compiles slowly).
+
+    The delayed env's state holds the batched inner ``EpisodeWrapper`` state
+    (``state.env.inner``); the raw state is that plus what brax's
+    ``AutoResetWrapper.reset`` adds, so both start from the same physics.
+    """
+    delayed_state = jax.block_until_ready(jax.jit(delayed.reset)(jax.random.PRNGKey(seed)))
+    raw_state = delayed_state.env.inner
+    raw_state = raw_state.replace(info=dict(raw_state.info, first_pipeline_state=raw_state.pipeline_state,
+                                            first_obs=raw_state.obs))
+    return raw_state, delayed_state
+
+
+def time_env(state, step, action_size, num_envs, steps, repeats):
+    """(compile seconds, median seconds per scan of `steps` steps, reward sum of the last scan)."""
+    action = jnp.zeros((num_envs, action_size), jnp.float32)
+
+    def rollout(state):
+        def body(s, _):
+            s = step(s, action)
+            return s, s.reward
+
+        state, rewards = jax.lax.scan(body, state, None, length=steps)
+        return state, jnp.sum(rewards)
+
+    t0 = time.perf_counter()
+    compiled = jax.jit(rollout).lower(state).compile()
+    compile_s = time.perf_counter() - t0
+
+    state, total = jax.block_until_ready(compiled(state))  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        state, total = jax.block_until_ready(compiled(state))
+        times.append(time.perf_counter() - t0)
+    return compile_s, statistics.median(times), float(total)
+
+
+HEADER = ("| device | jax | matmul precision | env | obs delay | action delay | num envs | steps "
+          "| raw steps/s | delayed steps/s | overhead % | raw compile s | delayed compile s |")
+RULE = "|" + "---|" * (HEADER.count("|") - 1)
+
+
+def row(r):
+    return (f"| {r['device']} | {r['jax']} | {r['matmul_precision']} | {r['env']} | {r['obs_delay']} "
+            f"| {r['action_delay']} | {r['num_envs']} | {r['steps']} | {r['raw_steps_per_s']:,.0f} "
+            f"| {r['delayed_steps_per_s']:,.0f} | {r['overhead_pct']:+.1f} | {r['raw_compile_s']:.1f} "
+            f"| {r['delayed_compile_s']:.1f} |")
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    device = jax.devices()[0]
+    meta = dict(device=f"{device.platform}:{device.device_kind}", jax=jax.__version__,
+                matmul_precision=str(jax.config.jax_default_matmul_precision))
+    print(f"# env {args.env} ({args.backend}), obs delay {args.obs_delay}, action delay "
+          f"{args.action_delay}, {args.steps} steps/scan, median of {args.repeats}", flush=True)
+    print(HEADER)
+    print(RULE, flush=True)
+    results = []
+    for n in args.sizes:
+        raw = raw_env(args.env, args.backend, args.episode_length, n)
+        delayed = make_env(args.env, obs_delay=args.obs_delay, action_delay=args.action_delay,
+                           episode_length=args.episode_length, backend=args.backend, num_envs=n)
+        act = raw.action_size
+        raw_state, delayed_state = initial_states(delayed, args.seed)
+        raw_c, raw_t, _ = time_env(raw_state, raw.step, act, n, args.steps, args.repeats)
+        del raw_state
+        del_c, del_t, _ = time_env(delayed_state, delayed.step, act, n, args.steps, args.repeats)
+        del delayed_state
+        r = dict(meta, env=args.env, backend=args.backend, obs_delay=args.obs_delay,
+                 action_delay=args.action_delay, num_envs=n, steps=args.steps, repeats=args.repeats,
+                 raw_s=raw_t, delayed_s=del_t,
+                 raw_steps_per_s=n * args.steps / raw_t, delayed_steps_per_s=n * args.steps / del_t,
+                 overhead_pct=100.0 * (del_t / raw_t - 1.0),
+                 raw_compile_s=raw_c, delayed_compile_s=del_c)
+        results.append(r)
+        print(row(r), flush=True)
+    if args.out:
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as f:
+            f.write(f"Env steps/s, `{' '.join(sys.argv[1:]) or '(defaults)'}`: raw brax "
+                    f"(Episode+Vmap+AutoReset, {args.backend}) vs d2ac_jax make_env; one jitted "
+                    f"lax.scan of {args.steps} steps, zero actions, median of {args.repeats} timed calls "
+                    f"after a warm-up; compile time separate.\n\n")
+            f.write("\n".join([HEADER, RULE] + [row(r) for r in results]) + "\n")
+    if args.json:
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,113 @@
+"""Deterministic-policy evaluation: determinism, shapes, reward conservation, statistics."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from d2ac_jax.config import TrainConfig
+from d2ac_jax.evaluation import make_evaluate, mean_and_sem
+from d2ac_jax.trainer import make_train
+
+
+def _trainer(**kw):
+    base = dict(hidden=(8, 8), num_envs=2, buffer_size=1000, batch_size=8, warmup_steps=0, eval_episodes=5)
+    return make_train(TrainConfig(**{**base, **kw}))
+
+
+def _policy_params(trainer, seed):
+    pmf = jnp.asarray(trainer.config.target_pmf, jnp.float32)
+    return trainer.agent.init(jax.random.PRNGKey(seed), pmf).policy_params
+
+
+@pytest.fixture(scope="module")
+def point():
+    trainer = _trainer(env="point", episode_length=25, obs_delay="gamma")
+    return trainer, _policy_params(trainer, 0)
+
+
+def test_point_shape_and_determinism(point):
+    trainer, params = point
+    evaluate = jax.jit(make_evaluate(trainer))
+    key = jax.random.PRNGKey(3)
+    a = np.asarray(evaluate(params, key))
+    b = np.asarray(evaluate(params, key))
+    assert a.shape == (5,) and a.dtype == np.float32
+    np.testing.assert_array_equal(a, b)  # same key -> bitwise the same returns
+    c = np.asarray(evaluate(params, jax.random.PRNGKey(4)))
+    assert not np.array_equal(a, c)  # another key -> other goals, other returns
+    assert len(set(a.tolist())) == 5  # each episode has its own reset
+    # Reward is minus a distance inside the [-1.5, 1.5]^2 box (goal in [-1, 1]^2): 25 steps bound it.
+    assert np.all(a < 0) and np.all(a > -25 * np.hypot(2.5, 2.5))
+    # The episode count is an argument too.
+    assert np.asarray(jax.jit(make_evaluate(trainer, episodes=3))(params, key)).shape == (3,)
+
+
+def test_point_undelayed_matches_hand_rollout(point):
+    """Undelayed: exactly episode_length rewards -|pos - goal| of the deterministic policy."""
+    trainer, params = point
+    episodes, length = 4, trainer.config.episode_length
+    key = jax.random.PRNGKey(11)
+    got = np.asarray(jax.jit(make_evaluate(trainer, episodes=episodes, delayed=False))(params, key))
+    # The start states evaluate uses: one reset per episode key (the observation is [pos, goal]).
+    start = jax.vmap(trainer.env.env.reset)(jax.random.split(key, episodes)).obs
+    pos, goal = np.asarray(start[:, :2], np.float64), np.asarray(start[:, 2:], np.float64)
+    want = np.zeros(episodes)
+    for _ in range(length):
+        obs = jnp.asarray(np.concatenate([pos, goal], axis=1), jnp.float32)
+        action = np.asarray(trainer.agent.act_deterministic(params, obs), np.float64)
+        pos = np.clip(pos + 0.1 * np.clip(action, -1, 1), -1.5, 1.5)
+        want -= np.linalg.norm(pos - goal, axis=1)
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("obs_delay,action_delay", [
+    ("none", "none"),
+    ("gamma", "none"),
+    ("uniform", "gamma"),
+    ("constant:5", "constant:3"),  # the slowest case: the last reward arrives at step L + 5
+    ("none", "double_gaussian"),
+])
+def test_counter_reward_is_conserved(obs_delay, action_delay):
+    """Reward at inner step n is n; the env never terminates, so every policy earns 1 + ... + L."""
+    length = 30
+    trainer = _trainer(env="counter", episode_length=length, obs_delay=obs_delay, action_delay=action_delay,
+                       eval_episodes=6)
+    want = length * (length + 1) / 2
+    evaluate = jax.jit(make_evaluate(trainer))
+    undelayed = jax.jit(make_evaluate(trainer, delayed=False))
+    for seed in range(3):  # three different policies, and one with saturated actions
+        params = _policy_params(trainer, seed)
+        if seed == 2:
+            params = jax.tree.map(lambda p: 50.0 * p, params)
+        for key in (jax.random.PRNGKey(seed), jax.random.PRNGKey(100 + seed)):
+            np.testing.assert_array_equal(np.asarray(evaluate(params, key)), np.full(6, want))
+        np.testing.assert_array_equal(np.asarray(undelayed(params, jax.random.PRNGKey(0))), np.full(6, want))
+
+
+def test_counter_vmaps_over_seeds():
+    trainer = _trainer(env="counter", episode_length=12, obs_delay="uniform", eval_episodes=3)
+    params = jax.vmap(lambda k: trainer.agent.init(k, jnp.asarray(trainer.config.target_pmf)).policy_params)(
+        jax.random.split(jax.random.PRNGKey(0), 2))
+    out = jax.jit(jax.vmap(make_evaluate(trainer)))(params, jax.random.split(jax.random.PRNGKey(1), 2))
+    np.testing.assert_array_equal(np.asarray(out), np.full((2, 3), 78.0))
+
+
+def test_mean_and_sem_matches_numpy():
+    rng = np.random.default_rng(0)
+    for n in (2, 3, 10, 257):
+        x = rng.normal(size=n) * 10 + 3
+        mean, sem = mean_and_sem(x)
+        assert mean == pytest.approx(np.mean(x), rel=1e-12)
+        assert sem == pytest.approx(np.std(x, ddof=1) / np.sqrt(n), rel=1e-12)
+        assert isinstance(mean, float) and isinstance(sem, float)
+    # Any shape is flattened; float32 and int input are accepted.
+    x = rng.normal(size=(3, 4)).astype(np.float32)
+    assert mean_and_sem(x) == pytest.approx((x.astype(np.float64).mean(),
+                                             x.astype(np.float64).std(ddof=1) / np.sqrt(12)))
+    assert mean_and_sem([1, 2, 3, 4]) == pytest.approx((2.5, np.std([1, 2, 3, 4], ddof=1) / 2))
+    # Hand-computed: [0, 2] has mean 1, sample std sqrt(2), sem 1.
+    assert mean_and_sem([0.0, 2.0]) == pytest.approx((1.0, 1.0))
+    # One value: no spread to estimate.
+    assert mean_and_sem([7.5]) == (7.5, 0.0)
+    assert mean_and_sem(jnp.asarray([1.0, 1.0, 1.0])) == (1.0, 0.0)
