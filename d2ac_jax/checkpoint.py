@@ -112,11 +112,12 @@ class Checkpointer:
         self._manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(_drop_empty(state)),
                                                          meta=ocp.args.JsonSave(meta)), force=True)
         self._manager.wait_until_finished()
-        step_dir = os.path.join(self.directory, str(step))
-        tmp = os.path.join(step_dir, CHECKSUM_FILE + ".tmp")
-        with open(tmp, "w") as f:
-            json.dump(_file_checksums(step_dir), f)
-        os.replace(tmp, os.path.join(step_dir, CHECKSUM_FILE))
+        if jax.process_count() == 1:  # with several hosts, each writes its own files: no one sees them all
+            step_dir = os.path.join(self.directory, str(step))
+            tmp = os.path.join(step_dir, CHECKSUM_FILE + ".tmp")
+            with open(tmp, "w") as f:
+                json.dump(_file_checksums(step_dir), f)
+            os.replace(tmp, os.path.join(step_dir, CHECKSUM_FILE))
 
     def verify(self, step: int | None = None) -> None:
         """Raises CheckpointError if a file of the checkpoint changed since it was saved.

@@ -184,9 +184,13 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         raise UsageError(f"{out_dir} already holds a run; continue it with --resume {out_dir} or pick another --out")
     if resume and ckpt.latest_step() is None:
         raise UsageError(f"--resume {out_dir}: no checkpoint to resume from")
-    with open(os.path.join(out_dir, "config.yaml"), "w") as f:
-        yaml.safe_dump(cfg.to_dict(), f, sort_keys=False)
 
+    def write_config():
+        with open(os.path.join(out_dir, "config.yaml"), "w") as f:
+            yaml.safe_dump(cfg.to_dict(), f, sort_keys=False)
+
+    if not resume:
+        write_config()
     trainer = make_train(cfg)
     sweep = make_sweep(trainer, cfg.num_seeds, sched.chunk_iterations)
     keys = seed_keys(cfg.seed, cfg.num_seeds)
@@ -200,6 +204,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     if resume:
         step = ckpt.latest_step()
         state, meta = ckpt.restore(sweep.abstract_state(keys))
+        write_config()  # only now: a refused resume leaves the run's config as it was
         progress_meta.update(meta["progress"])
         console.print(f"resumed from env step {step} ({ckpt.directory}/{step})")
     else:
@@ -209,11 +214,11 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                   f"in {time.time() - t0:.1f} s")
     iterations = progress_meta["iterations"]
     log = RunLog(out_dir, cfg.num_seeds, tensorboard=tensorboard,
-                 purge_step=sched.env_steps(iterations) if resume else None)
+                 purge_step=sched.env_steps(iterations) + 1 if resume else None)
     last_eval = {"text": "-"}
     if resume:
         log.truncate_after(sched.env_steps(iterations))
-        pass
+        last_eval.update(_last_eval(out_dir))
 
     t0 = time.time()
     run = sweep.run.lower(state).compile()
@@ -229,7 +234,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
 
     def save(reason: str):
         env_steps = sched.env_steps(iterations)
-        if False:  # this state is already saved (e.g. periodic, then a signal)
+        if saved_at["env_steps"] == env_steps:  # this state is already saved (e.g. periodic, then a signal)
             return
         saved_at["env_steps"] = env_steps
         meta = {"config": cfg.to_dict(), "progress": {**progress_meta, "iterations": iterations,

@@ -15,7 +15,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 
 import jax
 import jax.numpy as jnp
@@ -394,7 +393,9 @@ def test_corrupt_checkpoint_is_refused(halves, tmp_path, damage):
     assert rc == 2 and "Traceback" not in err, err
     assert lines[-1].startswith("error:") and f"checkpoints/{N}" in lines[-1], err
     assert "corrupt" in lines[-1], lines[-1]
-    assert ckpt_steps(run)[-1] == N and summary(run)["env_steps"] == N  # nothing was overwritten
+    # Nothing was overwritten, not even the config (the refused resume asked for N + 400 steps).
+    assert ckpt_steps(run)[-1] == N and summary(run)["env_steps"] == N
+    assert config_lib.load_yaml(os.path.join(run, "config.yaml")).total_steps == N
 
 
 def test_mismatched_checkpoint_is_refused(halves, single, tmp_path):
@@ -462,9 +463,12 @@ def test_nan_stops_with_step_range(nan_run):
 # ---------------------------------------------------------------------------------------------- signals
 
 # SIGTERM: a checkpoint every chunk, so the signal's checkpoint falls on a step just saved.
-@pytest.mark.parametrize("sig,code,every", [(signal.SIGINT, 130, 800), (signal.SIGTERM, 143, 400)],
-                         ids=["SIGINT", "SIGTERM"])
-def test_signal_checkpoints_and_resumes(cache_dir, tmp_path, sig, code, every):
+# SIGINT-early: the signal comes during set-up (right after the banner, before compiling).
+@pytest.mark.parametrize("sig,code,every,when", [(signal.SIGINT, 130, 800, "compiled a chunk"),
+                                                 (signal.SIGTERM, 143, 400, "compiled a chunk"),
+                                                 (signal.SIGINT, 130, 800, "d2ac-jax")],
+                         ids=["SIGINT", "SIGTERM", "SIGINT-early"])
+def test_signal_checkpoints_and_resumes(cache_dir, tmp_path, sig, code, every, when):
     out = str(tmp_path / "run")
     proc = subprocess.Popen([sys.executable, "-m", "d2ac_jax.train", *map(str, TINY), *NO_TB, "--seeds", "2",
                              "--checkpoint-every", str(every), "--total-steps", "2000000", "--out", out],
@@ -476,7 +480,7 @@ def test_signal_checkpoints_and_resumes(cache_dir, tmp_path, sig, code, every):
         head = []
         for line in proc.stderr:
             head.append(line)
-            if line.startswith("compiled a chunk"):
+            if line.startswith(when):
                 break
         proc.send_signal(sig)
         _, tail = proc.communicate(timeout=240)
@@ -518,7 +522,8 @@ def test_seeds_sharded_over_two_devices(cache_dir, straight, tmp_path):
     a, _ = restore(straight[0])
     assert meta["step"] == N
     gap = max_abs_diff(seed_slice(a.agent.policy_params, 0), seed_slice(a.agent.policy_params, 1))
-    assert max_abs_diff(d.agent.policy_params, a.agent.policy_params) < 2e-2 < gap
+    # Not bitwise (XLA partitions the CPU work differently), but far closer than two seeds are.
+    assert max_abs_diff(d.agent.policy_params, a.agent.policy_params) < 0.1 < 0.5 < gap
     # The 50 warm-up rows of the replay buffer (uniform random actions) are identical.
     for field in ("obs", "action", "reward"):
         np.testing.assert_array_equal(np.asarray(d.buffer.data[field][:, :50]),

@@ -250,3 +250,24 @@ def test_warmup_iterations_cover_a_window():
     assert cfg.warmup_iterations == 14
     cfg = TrainConfig(warmup_steps=1001, num_envs=10)
     assert cfg.warmup_iterations == 101
+
+
+def test_exponent_floats_in_files_and_overrides(tmp_path):
+    """``1e-4`` (no dot) is a float, as in Python, not the YAML 1.1 string '1e-4'."""
+    path = tmp_path / "c.yaml"
+    path.write_text("critic_lr: 1e-4\npolicy_lr: 3.0e-4\nalpha_lr: 5E-5\nenv: point\n")
+    cfg = config_lib.load_yaml(str(path))
+    assert (cfg.critic_lr, cfg.policy_lr, cfg.alpha_lr) == (1e-4, 3e-4, 5e-5)
+    cfg = config_lib.apply_overrides(cfg, ["tau=1e-2", "target_entropy=-1e0", "obs_delay=constant:2"])
+    assert cfg.tau == 0.01 and cfg.target_entropy == -1.0 and cfg.obs_delay == "constant:2"
+    # A string key still gets strings: 1e3 as a delay spec is not a number in disguise.
+    with pytest.raises(ConfigError, match="^obs_delay:"):
+        config_lib.apply_overrides(cfg, ["obs_delay=1e3"])
+
+
+def test_yaml_error_is_one_line(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("env: point\nhidden: [64,\n")
+    with pytest.raises(ConfigError) as e:
+        config_lib.load_yaml(str(bad))
+    assert "\n" not in str(e.value) and "not valid YAML" in str(e.value)

@@ -1,0 +1,235 @@
+"""One benchmark run for the performance issue: ``python experiments/bench.py [--gpu]``.
+
+Sections (``--only`` picks some; all by default), each printed as a markdown
+table with the device, JAX version and matmul precision:
+
+  env     env steps/s of raw vs delayed MJX hopper (uniform obs delay)
+  update  updates/s at batch 256, 3 x 256 networks: d2ac (uniform, window 14), dsac, sac
+  e2e     end-to-end training throughput of our sac and d2ac (uniform delay) against
+          brax.training.agents.sac.train, same env, device, num_envs, batch, networks and
+          updates per vector step; compile/start-up reported apart
+  seeds   d2ac training with 1, 4, 16, 64 vmapped seeds: wall time per update
+  memory  device bytes of the training state per seed with a 1e6-transition buffer
+  paper   wall time of a paper-scale run (1e6 updates, 2e7 env steps): measured on
+          --paper-updates updates and extrapolated, compile included
+
+Without ``--gpu`` every size is CPU-small (``make bench``); numbers on a
+2-core machine say little beyond "it runs".
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:0] = [HERE, os.path.dirname(HERE)]
+
+import bench_env  # noqa: E402
+import bench_update  # noqa: E402
+from d2ac_jax.config import TrainConfig  # noqa: E402
+from d2ac_jax.envs import make_env  # noqa: E402
+from d2ac_jax.sweep import make_sweep, seed_keys  # noqa: E402
+from d2ac_jax.trainer import make_train  # noqa: E402
+
+SIZES = {
+    "cpu": dict(env_sizes=[16], env_steps=20, updates=20, e2e=[(16, 1)], e2e_iters=20, seeds=[1, 2],
+                seed_envs=8, seed_updates=1, seed_iters=20, hidden=(64, 64), paper_updates=200,
+                paper_envs=16, paper_upd=1, buffer=100_000, brax_timesteps={16: 20_000}),
+    "gpu": dict(env_sizes=[128, 1024, 4096], env_steps=200, updates=1000, e2e=[(160, 8), (4096, 204)],
+                e2e_iters=None, seeds=[1, 4, 16, 64], seed_envs=128, seed_updates=8, seed_iters=100,
+                hidden=(256, 256, 256), paper_updates=100_000, paper_envs=2560, paper_upd=128,
+                buffer=1_000_000, brax_timesteps={160: 150_000, 4096: 2_500_000}),
+}
+
+
+def meta() -> str:
+    d = jax.devices()[0]
+    return (f"device {d.device_kind} ({d.platform}), jax {jax.__version__}, matmul precision "
+            f"{jax.config.jax_default_matmul_precision or 'default'}")
+
+
+def table(title, header, rows):
+    print(f"\n### {title}\n{meta()}\n")
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    for r in rows:
+        print("| " + " | ".join(r) + " |", flush=True)
+
+
+def section_env(s, out):
+    rows = []
+    for n in s["env_sizes"]:
+        raw = bench_env.raw_env("hopper", "mjx", 1000, n)
+        delayed = make_env("hopper", obs_delay="uniform", num_envs=n)
+        raw_state, delayed_state = bench_env.initial_states(delayed, 0)
+        _, raw_t, _ = bench_env.time_env(raw_state, raw.step, raw.action_size, n, s["env_steps"], 2)
+        _, del_t, _ = bench_env.time_env(delayed_state, delayed.step, raw.action_size, n, s["env_steps"], 2)
+        rows.append([str(n), f"{n * s['env_steps'] / raw_t:,.0f}", f"{n * s['env_steps'] / del_t:,.0f}",
+                     f"{100 * (del_t / raw_t - 1):+.1f} %"])
+        out.append({"section": "env", "num_envs": n, "raw_steps_per_s": n * s["env_steps"] / raw_t,
+                    "delayed_steps_per_s": n * s["env_steps"] / del_t})
+    table("a. env steps/s, hopper, uniform obs delay", ["num envs", "raw", "delayed", "overhead"], rows)
+
+
+def section_update(s, out):
+    rows = []
+    for algo in ("d2ac", "dsac", "sac"):
+        sec, comp, window = bench_update.time_updates(algo, "uniform", s["updates"], 1, 256, s["hidden"])
+        rows.append([algo, str(window), f"{sec * 1e6:.0f}", f"{1 / sec:,.0f}", f"{comp:.1f}"])
+        out.append({"section": "update", "algo": algo, "us_per_update": sec * 1e6})
+    table("b. learner updates, batch 256", ["algo", "window", "us/update", "updates/s", "compile s"], rows)
+
+
+def ours_throughput(algo, delay, num_envs, upd, s, iters=None, seeds=1):
+    """(env steps/s per seed, updates/s per seed, start-up s, seconds per iteration)."""
+    iters = iters or max(10, int(8e5 // num_envs))
+    cfg = TrainConfig(env="hopper", algo=algo, obs_delay=delay, num_envs=num_envs, updates_per_step=upd,
+                      buffer_size=s["buffer"], batch_size=256, warmup_steps=10_000, hidden=s["hidden"],
+                      num_seeds=seeds)
+    t0 = time.perf_counter()
+    sweep = make_sweep(make_train(cfg), seeds, iters)
+    state = sweep.init(seed_keys(0, seeds))
+    run = sweep.run.lower(state).compile()
+    state, m = run(state)
+    jax.block_until_ready(state)
+    startup = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    state, m = run(state)
+    jax.block_until_ready(state)
+    dt = (time.perf_counter() - t0) / iters
+    finite = bool(np.all(np.isfinite(jax.device_get(m["critic_loss"]))))
+    assert finite, f"{algo}: non-finite critic loss in the benchmark"
+    return num_envs / dt, upd / dt, startup, dt
+
+
+def brax_throughput(num_envs, upd, s):
+    """brax SAC: (env steps/s, updates/s, start-up s) from its own 'training/sps' of the last epoch."""
+    import brax_compat
+    import flax.linen as nn
+    from brax import envs as brax_envs
+    from brax.training.agents.sac import networks as sac_networks
+    from brax.training.agents.sac import train as brax_sac
+
+    brax_compat.install()
+    env = brax_envs.get_environment("hopper", backend="mjx")
+    seen = []
+    t0 = time.perf_counter()
+    brax_sac.train(environment=env, num_timesteps=s["brax_timesteps"][num_envs], episode_length=1000,
+                   num_envs=num_envs, batch_size=256, grad_updates_per_step=upd, min_replay_size=10_000,
+                   max_replay_size=1_000_000, num_evals=3, num_eval_envs=16, learning_rate=1e-4,
+                   discounting=0.99, seed=0,
+                   network_factory=functools.partial(sac_networks.make_sac_networks,
+                                                     hidden_layer_sizes=s["hidden"], activation=nn.gelu),
+                   progress_fn=lambda step, m: seen.append((time.perf_counter() - t0, step,
+                                                            m.get("training/sps"))))
+    sps = [x[2] for x in seen if x[2] is not None][-1]
+    first_epoch_end = [x[0] for x in seen if x[2] is not None][0]
+    return sps, sps / num_envs * upd, first_epoch_end
+
+
+def section_e2e(s, out):
+    rows = []
+    for n, upd in s["e2e"]:
+        results = {}
+        try:
+            results["brax sac"] = brax_throughput(n, upd, s)
+        except Exception as e:  # brax is external: report, do not hide the rest
+            print(f"brax SAC failed at {n} envs: {type(e).__name__}: {e}", flush=True)
+        results["ours sac"] = ours_throughput("sac", "none", n, upd, s, s["e2e_iters"])[:3]
+        results["ours d2ac (uniform)"] = ours_throughput("d2ac", "uniform", n, upd, s, s["e2e_iters"])[:3]
+        base = results.get("brax sac", (None,))[0]
+        sac = results["ours sac"][0]
+        for name, (sps, ups, start) in results.items():
+            rows.append([f"{n} x {upd}", name, f"{sps:,.0f}", f"{ups:,.0f}", f"{start:.0f}",
+                         f"{sps / base:.2f}x" if base else "-", f"{sps / sac:.2f}x"])
+            out.append({"section": "e2e", "num_envs": n, "updates_per_step": upd, "who": name,
+                        "env_steps_per_s": sps, "updates_per_s": ups, "startup_s": start})
+    table("c. end-to-end training throughput, hopper (steady state; start-up = init + compile + first chunk)",
+          ["envs x updates/step", "trainer", "env steps/s", "updates/s", "start-up s", "vs brax sac",
+           "vs our sac"], rows)
+
+
+def section_seeds(s, out):
+    rows = []
+    base = None
+    for seeds in s["seeds"]:
+        _, _, _, dt = ours_throughput("d2ac", "uniform", s["seed_envs"], s["seed_updates"], s, s["seed_iters"],
+                                      seeds=seeds)
+        per_update = dt / s["seed_updates"]
+        base = base or per_update
+        rows.append([str(seeds), f"{per_update * 1e6:.0f}", f"{per_update / base:.2f}x",
+                     f"{per_update * 1e6 / seeds:.0f}"])
+        out.append({"section": "seeds", "seeds": seeds, "s_per_update": per_update})
+    table(f"d. d2ac (uniform) with vmapped seeds, {s['seed_envs']} envs x {s['seed_updates']} updates per "
+          f"vector step per seed", ["seeds", "us per update (all seeds)", "vs 1 seed", "us per seed-update"], rows)
+
+
+def section_memory(s, out):
+    cfg = TrainConfig(env="hopper", algo="d2ac", obs_delay="uniform", num_envs=s["paper_envs"],
+                      updates_per_step=s["paper_upd"], buffer_size=1_000_000, hidden=s["hidden"])
+    shapes = jax.eval_shape(make_train(cfg).init, jax.random.PRNGKey(0))
+    total = sum(np.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(shapes))
+    buf = sum(np.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(shapes.buffer))
+    stats = jax.devices()[0].memory_stats() or {}
+    peak = stats.get("peak_bytes_in_use")
+    rows = [["training state per seed", f"{total / 2**20:,.0f} MiB"], ["of which replay buffer", f"{buf / 2**20:,.0f} MiB"],
+            ["process peak so far (all sections)", f"{peak / 2**20:,.0f} MiB" if peak else "n/a"]]
+    out.append({"section": "memory", "state_bytes_per_seed": int(total), "buffer_bytes": int(buf), "peak": peak})
+    table(f"e. device memory, d2ac hopper, 1e6-transition buffer, {s['paper_envs']} envs", ["what", "bytes"], rows)
+
+
+def section_paper(s, out):
+    upd = s["paper_upd"]
+    iters = max(1, s["paper_updates"] // upd)
+    t0 = time.perf_counter()
+    sps, ups, startup, dt = ours_throughput("d2ac", "uniform", s["paper_envs"], upd, s, iters)
+    measured = time.perf_counter() - t0
+    total_iters = 1_000_000 / upd
+    extrapolated = startup + total_iters * dt
+    rows = [[f"{s['paper_envs']} x {upd}", f"{iters * upd:,}", f"{measured:.0f}", f"{startup:.0f}",
+             f"{ups:,.0f}", f"{extrapolated / 60:.1f} min"]]
+    out.append({"section": "paper", "updates_measured": iters * upd, "seconds_per_iteration": dt,
+                "startup_s": startup, "extrapolated_1e6_s": extrapolated})
+    table("f. paper-scale run (1e6 updates, 20 env steps per update), d2ac uniform, 1 seed",
+          ["envs x updates/step", "updates measured (twice: compile+chunk, timed chunk)", "measured wall s",
+           "start-up s", "updates/s", "1e6 updates, extrapolated"], rows)
+
+
+SECTIONS = {"env": section_env, "update": section_update, "e2e": section_e2e, "seeds": section_seeds,
+            "memory": section_memory, "paper": section_paper}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--gpu", action="store_true", help="GPU sizes (default: CPU-small)")
+    p.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated subset of {','.join(SECTIONS)}")
+    p.add_argument("--json", help="write all measurements as JSON")
+    args = p.parse_args(argv)
+    s = SIZES["gpu" if args.gpu else "cpu"]
+    names = [x.strip() for x in args.only.split(",") if x.strip()]
+    unknown = set(names) - set(SECTIONS)
+    if unknown:
+        p.error(f"unknown section(s) {sorted(unknown)}; choose from {','.join(SECTIONS)}")
+    print(f"# d2ac-jax benchmark ({'GPU' if args.gpu else 'CPU'} sizes): {meta()}")
+    print(f"command: python experiments/bench.py {' '.join(argv if argv is not None else sys.argv[1:])}")
+    out = []
+    for name in names:
+        t0 = time.perf_counter()
+        SECTIONS[name](s, out)
+        print(f"({name}: {time.perf_counter() - t0:.0f} s)", flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
