@@ -24,8 +24,10 @@ test: $(STAMP)
 test-all: $(STAMP)
 	JAX_PLATFORMS=$${JAX_PLATFORMS:-cpu} $(PY) -m pytest -q --runslow $(ARGS)
 
+# CPU-sized; on a GPU: $(PY) experiments/bench.py --gpu (see docs/BENCHMARKS.md).
 bench: $(STAMP)
-	$(PY) experiments/bench_env.py $(ARGS)
+	$(PY) experiments/bench_env.py --quick
+	$(PY) experiments/bench.py $(ARGS)
 
 train: $(STAMP)
 	$(PY) -m d2ac_jax.train --config configs/quickstart.yaml $(ARGS)

@@ -79,7 +79,16 @@ def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int) -> Sweep
     sharding = _seed_sharding(num_seeds)
     shard = {} if sharding is None else {"out_shardings": sharding}
     init = jax.jit(jax.vmap(trainer.init), **shard)
-    run = jax.jit(jax.vmap(lambda s: trainer.run(s, chunk_iterations)), donate_argnums=0, **shard)
+    if num_seeds == 1:
+        # Same [1, ...] layout, unbatched program inside: a vmap would turn the
+        # actor step's lax.cond into a select that runs both branches.
+        def run_one(s):
+            s, m = trainer.run(jax.tree.map(lambda x: x[0], s), chunk_iterations)
+            return jax.tree.map(lambda x: x[None], (s, m))
+
+        run = jax.jit(run_one, donate_argnums=0)
+    else:
+        run = jax.jit(jax.vmap(lambda s: trainer.run(s, chunk_iterations)), donate_argnums=0, **shard)
     evaluate = jax.jit(jax.vmap(make_evaluate(trainer)))
     undelayed = jax.jit(jax.vmap(make_evaluate(trainer, delayed=False))) if trainer.config.eval_undelayed else None
     finite = jax.jit(lambda s: all_finite(s.agent))

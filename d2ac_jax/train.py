@@ -159,7 +159,18 @@ def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = No
     # The handlers are in place before anything compiles, so a signal that comes
     # during set-up also stops cleanly (with a checkpoint) after the first chunk.
     with _StopFlag() as stop:
-        return _train(cfg, out_dir, resume, time_limit, tensorboard, console, stop)
+        try:
+            return _train(cfg, out_dir, resume, time_limit, tensorboard, console, stop)
+        except Exception as e:
+            if stop.signum is None:
+                raise
+            # A terminal's Ctrl-C or a job scheduler signals the whole process group,
+            # which can kill a compiler subprocess (ptxas) mid-compile: that error is
+            # the signal's doing, not a bug; there is no new state to save yet.
+            name = signal.Signals(stop.signum).name
+            print(f"stopped by {name} during set-up or compilation ({type(e).__name__}); "
+                  "nothing new to save", file=sys.stderr)
+            return EXIT_SIGNAL[stop.signum]
 
 
 def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboard: bool, console,

@@ -41,9 +41,9 @@ from d2ac_jax.sweep import make_sweep, seed_keys  # noqa: E402
 from d2ac_jax.trainer import make_train  # noqa: E402
 
 SIZES = {
-    "cpu": dict(env_sizes=[16], env_steps=20, updates=20, e2e=[(16, 1)], e2e_iters=20, seeds=[1, 2],
-                seed_envs=8, seed_updates=1, seed_iters=20, hidden=(64, 64), paper_updates=200,
-                paper_envs=16, paper_upd=1, buffer=100_000, brax_timesteps={16: 20_000}),
+    "cpu": dict(env_sizes=[16], env_steps=20, updates=20, e2e=[(16, 2)], e2e_iters=20, seeds=[1, 2],
+                seed_envs=8, seed_updates=2, seed_iters=10, hidden=(64, 64), paper_updates=100,
+                paper_envs=16, paper_upd=2, buffer=100_000, brax_timesteps={16: 16_000}),
     "gpu": dict(env_sizes=[128, 1024, 4096], env_steps=200, updates=1000, e2e=[(160, 8), (4096, 204)],
                 e2e_iters=None, seeds=[1, 4, 16, 64], seed_envs=128, seed_updates=8, seed_iters=100,
                 hidden=(256, 256, 256), paper_updates=100_000, paper_envs=2560, paper_upd=128,
@@ -194,7 +194,8 @@ def section_paper(s, out):
     sps, ups, startup, dt = ours_throughput("d2ac", "uniform", s["paper_envs"], upd, s, iters)
     measured = time.perf_counter() - t0
     total_iters = 1_000_000 / upd
-    extrapolated = startup + total_iters * dt
+    # ours_throughput's start-up includes one untimed chunk of `iters` iterations.
+    extrapolated = (startup - iters * dt) + total_iters * dt
     rows = [[f"{s['paper_envs']} x {upd}", f"{iters * upd:,}", f"{measured:.0f}", f"{startup:.0f}",
              f"{ups:,.0f}", f"{extrapolated / 60:.1f} min"]]
     out.append({"section": "paper", "updates_measured": iters * upd, "seconds_per_iteration": dt,
