@@ -62,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, metavar="SECONDS",
                    help="save a checkpoint and stop (resumable) before this much wall time has passed")
     p.add_argument("--no-tensorboard", action="store_true", help="skip TensorBoard event files")
+    p.add_argument("--dry-run", action="store_true",
+                   help="validate everything, print the resolved config and the schedule, train nothing")
     return p
 
 
@@ -364,6 +366,21 @@ def _last_eval(out_dir: str) -> dict:
     return {"text": f"{mean:.1f} ± {sem:.1f}", "per_seed": per_seed}
 
 
+def dry_run(cfg, out_dir: str) -> int:
+    """Prints what a run would do: the resolved config and its schedule."""
+    import yaml
+
+    sched = Schedule.of(cfg)
+    print(yaml.safe_dump(cfg.to_dict(), sort_keys=False), end="")
+    print(f"# run directory: {out_dir}")
+    print(f"# SDR window: {cfg.window} transitions; target pmf: {[round(float(p), 5) for p in cfg.target_pmf]}")
+    print(f"# warm-up: {sched.warmup_env_steps} env steps per seed; then {sched.total_iterations} iterations of "
+          f"{cfg.num_envs} env steps and {cfg.updates_per_step} updates = "
+          f"{sched.env_steps(sched.total_iterations):,} env steps, "
+          f"{sched.updates(sched.total_iterations):,} updates per seed, in chunks of {sched.chunk_iterations}")
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from d2ac_jax.checkpoint import CheckpointError
@@ -374,6 +391,8 @@ def main(argv=None) -> int:
         out_dir = args.resume or args.out or default_out_dir(cfg)
         if args.time_limit is not None and args.time_limit <= 0:
             raise UsageError("--time-limit must be > 0 seconds")
+        if args.dry_run:
+            return dry_run(cfg, out_dir)
         return train(cfg, out_dir, resume=bool(args.resume), time_limit=args.time_limit,
                      tensorboard=not args.no_tensorboard)
     except (UsageError, ConfigError, CheckpointError) as e:

@@ -657,7 +657,6 @@ def test_quickstart_config_is_what_make_train_runs():
     assert sched.chunk_iterations * cfg.num_envs == cfg.log_every
 
 
-@pytest.mark.slow
 def test_quickstart_trains(tmp_path):
     out = str(tmp_path / "run")
     rc, err = cli(["--config", QUICKSTART, "--out", out, "--no-tensorboard"])

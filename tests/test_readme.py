@@ -1,0 +1,84 @@
+"""Every command in README.md runs: the Python example as written, the CLI
+commands through ``--dry-run`` (full validation, no training: the hopper jobs
+take GPU-hours), ``--resume`` and ``plot`` on a real tiny run.
+``make train`` runs in tests/test_cli.py (test_quickstart_trains), ``make test``
+is this suite."""
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+
+import pytest
+
+from d2ac_jax import plot as plot_cli
+from d2ac_jax import train as train_cli
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+README = open(os.path.join(ROOT, "README.md")).read()
+TINY = ["--env", "point", "--set", "hidden=[16,16]", "--set", "episode_length=10", "--num-envs", "2",
+        "--total-steps", "400", "--set", "warmup_steps=40", "--set", "log_every=80", "--eval-every", "200",
+        "--set", "eval_episodes=2", "--set", "batch_size=8", "--set", "buffer_size=400", "--no-tensorboard"]
+
+
+def blocks(lang):
+    return re.findall(rf"```{lang}\n(.*?)```", README, re.S)
+
+
+def commands(prefix):
+    out = []
+    for block in blocks("bash"):
+        for line in block.splitlines():
+            line = line.split("#")[0].strip()
+            if line.startswith(prefix):
+                out.append(shlex.split(line)[len(shlex.split(prefix)):])
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    dirs = []
+    for seed in (0, 1):
+        out = str(tmp_path_factory.mktemp("run") / "r")
+        assert train_cli.main(TINY + ["--seed", str(seed), "--out", out]) == 0
+        dirs.append(out)
+    return dirs
+
+
+def test_readme_lists_the_two_commands():
+    assert "make train" in README and "make test" in README
+
+
+def test_python_example_runs_as_written():
+    (code,) = blocks("python")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                          env={**os.environ, "JAX_PLATFORMS": "cpu"}, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip().endswith("(10,)")
+
+
+def test_train_commands_validate(tiny_runs, capsys):
+    cmds = commands("python -m d2ac_jax.train")
+    assert len(cmds) >= 3
+    for args in cmds:
+        args = [tiny_runs[0] if a == "runs/RUN_DIR" else a for a in args]
+        rc = train_cli.main(args + ["--dry-run"])
+        out = capsys.readouterr()
+        assert rc == 0, (args, out.err)
+        assert "# SDR window" in out.out
+
+
+def test_resume_command_continues_a_run(tiny_runs):
+    (args,) = [a for a in commands("python -m d2ac_jax.train") if "--resume" in a]
+    args = [tiny_runs[0] if a == "runs/RUN_DIR" else a for a in args]
+    assert train_cli.main(args + ["--total-steps", "600"]) == 0
+
+
+def test_plot_command(tiny_runs, tmp_path):
+    (args,) = commands("python -m d2ac_jax.plot")
+    out = str(tmp_path / "curves.png")
+    args = [{"runs/RUN_A": tiny_runs[0], "runs/RUN_B": tiny_runs[1], "curves.png": out}.get(a, a) for a in args]
+    assert plot_cli.main(args) == 0
+    with open(out, "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
