@@ -32,6 +32,13 @@ class AlgorithmSpec:
     sdr: bool  # delay-weighted multi-step target vs one-step
     num_critics: int  # 2 = clipped double-Q (SAC); 1 for the distributional critic
     target_policy: bool  # next actions from a Polyak-averaged policy (DSAC) or the live one (SAC)
+    # Past actions appended to the delayed observation of the actor / critic input:
+    # "none", "max" (the max total delay M) or "mean" (the mean total delay, rounded).
+    actor_history: str = "none"
+    critic_history: str = "none"
+    # BPQL's time-aligned critic: Q(o_{t+d}, a_t) with d the actor's history length, so the
+    # critic sees each action with the observation of the state it was applied in.
+    aligned_critic: bool = False
 
 
 ALGORITHMS: dict[str, AlgorithmSpec] = {
@@ -39,7 +46,20 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
     "dsac": AlgorithmSpec(distributional=True, sdr=False, num_critics=1, target_policy=True),
     "sac": AlgorithmSpec(distributional=False, sdr=False, num_critics=2, target_policy=False),
     "sac_sdr": AlgorithmSpec(distributional=False, sdr=True, num_critics=2, target_policy=False),
+    # State Augmentation-MLP with the max delay known: SAC on (delayed obs, last M actions sent).
+    "sac_aug": AlgorithmSpec(distributional=False, sdr=False, num_critics=2, target_policy=False,
+                             actor_history="max", critic_history="max"),
+    # BPQL: actor on the augmented state (mean delay rounded), critic projected onto the
+    # delayed observation and action alone.
+    "bpql": AlgorithmSpec(distributional=False, sdr=False, num_critics=2, target_policy=False,
+                          actor_history="mean", critic_history="none", aligned_critic=True),
 }
+
+
+def history_lengths(spec: AlgorithmSpec, total_delay: delays_lib.DelayDistribution) -> tuple[int, int]:
+    """(actor, critic) numbers of past actions in the inputs of ``spec`` under ``total_delay``."""
+    lengths = {"none": 0, "max": total_delay.max_delay, "mean": int(round(total_delay.mean))}
+    return lengths[spec.actor_history], lengths[spec.critic_history]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -62,9 +82,15 @@ class AgentConfig:
     td_bound: float = 1.0
     loss_stabiliser: float = 0.1
     target_noise_clip: float = 3.0
+    history_size: int = 0  # M: past actions the batches carry (``history`` [..., M, action_size])
+    actor_history: int = 0  # how many of the newest of them the policy sees
+    critic_history: int = 0  # how many the critic sees
 
     def __post_init__(self):
         _check_fields(self)
+        for key in ("actor_history", "critic_history"):
+            if not 0 <= getattr(self, key) <= self.history_size:
+                raise ConfigError(f"{key}: must be in [0, history_size={self.history_size}], got {getattr(self, key)}")
         if self.algo not in ALGORITHMS:
             raise ConfigError(f"algo: unknown algorithm {self.algo!r}; choose one of {', '.join(ALGORITHMS)}")
         from d2ac_jax.networks import ACTIVATIONS
@@ -90,7 +116,8 @@ class AgentConfig:
         return -float(self.action_size) if self.target_entropy is None else float(self.target_entropy)
 
 
-_AGENT_KEYS = tuple(f.name for f in dataclasses.fields(AgentConfig) if f.name not in ("obs_size", "action_size"))
+_AGENT_KEYS = tuple(f.name for f in dataclasses.fields(AgentConfig)
+                    if f.name not in ("obs_size", "action_size", "history_size", "actor_history", "critic_history"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,13 +197,20 @@ class TrainConfig:
 
     @property
     def window(self) -> int:
-        """Transitions per SDR target: max total delay + 1, or 1 without SDR."""
-        return self.total_delay.max_delay + 1 if ALGORITHMS[self.algo].sdr else 1
+        """Transitions per sample: max total delay + 1 for SDR, d + 1 for BPQL's aligned critic, else 1."""
+        spec = ALGORITHMS[self.algo]
+        if spec.sdr:
+            return self.total_delay.max_delay + 1
+        if spec.aligned_critic:
+            return history_lengths(spec, self.total_delay)[0] + 1
+        return 1
 
     @property
     def target_pmf(self):
-        """The pmf the learner mixes targets with, length ``window``."""
-        return self.total_delay.pmf if ALGORITHMS[self.algo].sdr else [1.0]
+        """The pmf the learner mixes targets with, length ``window`` (one-hot at 0 without SDR)."""
+        if ALGORITHMS[self.algo].sdr:
+            return self.total_delay.pmf
+        return [1.0] + [0.0] * (self.window - 1)
 
     @property
     def env_steps_per_iteration(self) -> int:
@@ -191,8 +225,16 @@ class TrainConfig:
     def buffer_rows(self) -> int:
         return self.buffer_size // self.num_envs
 
+    @property
+    def history_size(self) -> int:
+        """Past actions the env reports and the buffer keeps for this algorithm (0 if none used)."""
+        actor, critic = history_lengths(ALGORITHMS[self.algo], self.total_delay)
+        return self.total_delay.max_delay if max(actor, critic) > 0 else 0
+
     def agent(self, obs_size: int, action_size: int) -> AgentConfig:
-        return AgentConfig(obs_size=obs_size, action_size=action_size,
+        actor, critic = history_lengths(ALGORITHMS[self.algo], self.total_delay)
+        return AgentConfig(obs_size=obs_size, action_size=action_size, history_size=self.history_size,
+                           actor_history=actor, critic_history=critic,
                            **{k: getattr(self, k) for k in _AGENT_KEYS})
 
     def replace(self, **changes) -> "TrainConfig":

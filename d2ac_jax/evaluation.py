@@ -25,7 +25,8 @@ def make_evaluate(trainer, episodes: int | None = None, delayed: bool = True) ->
     config = trainer.config
     episodes = episodes or config.eval_episodes
     train_env: DelayedEnv = trainer.env.env
-    env = train_env if delayed else DelayedEnv(train_env.env)
+    # Undelayed, an augmented policy still gets its last M actions (now all applied).
+    env = train_env if delayed else DelayedEnv(train_env.env, history_length=train_env.history_length)
     horizon = config.episode_length + env.obs_delay.max_delay + env.action_delay.max_delay + 1
     act = trainer.agent.act_deterministic
 
@@ -34,7 +35,7 @@ def make_evaluate(trainer, episodes: int | None = None, delayed: bool = True) ->
 
         def step(carry, _):
             state, ret, alive = carry
-            action = act(policy_params, state.obs)
+            action = act(policy_params, state.obs, history=state.info["action_history"])
             state = jax.vmap(env.step)(state, action)
             ret = ret + alive * state.reward
             alive = alive * (1.0 - state.done)

@@ -44,17 +44,26 @@ def gaussian_nll(mean: jax.Array, std: jax.Array, target: jax.Array) -> jax.Arra
     return jnp.mean(jnp.log(std) + 0.5 * ((sg(target) - mean) / std) ** 2)
 
 
-def mse_critic_loss(q: jax.Array, target: jax.Array) -> jax.Array:
+def _mean(x: jax.Array, weight: jax.Array | None) -> jax.Array:
+    """Mean over the last axis, optionally weighted per sample (0/1 masks)."""
+    if weight is None:
+        return jnp.mean(x, axis=-1)
+    return jnp.sum(x * weight, axis=-1) / jnp.maximum(jnp.sum(weight), 1.0)
+
+
+def mse_critic_loss(q: jax.Array, target: jax.Array, sample_weight: jax.Array | None = None) -> jax.Array:
     """Expected-value critics: ``q`` ``[num_critics, batch]`` regressed on ``target`` ``[batch]``.
 
     Summed over critics (as CleanRL's ``qf1_loss + qf2_loss``), halved.
+    ``sample_weight`` ``[batch]`` masks samples out (weighted mean).
     """
-    return 0.5 * jnp.sum(jnp.mean((q - sg(target)[None]) ** 2, axis=-1))
+    return 0.5 * jnp.sum(_mean((q - sg(target)[None]) ** 2, sample_weight))
 
 
-def policy_loss(q_new: jax.Array, log_prob: jax.Array, alpha: jax.Array) -> jax.Array:
+def policy_loss(q_new: jax.Array, log_prob: jax.Array, alpha: jax.Array,
+                sample_weight: jax.Array | None = None) -> jax.Array:
     """``mean(alpha * log pi(a~|o) - Q(o, a~))`` with ``alpha`` held fixed."""
-    return jnp.mean(sg(alpha) * log_prob - q_new)
+    return _mean(sg(alpha) * log_prob - q_new, sample_weight)
 
 
 def alpha_loss(log_alpha: jax.Array, log_prob: jax.Array, target_entropy: float) -> jax.Array:

@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Delay specs: none, gamma, uniform, double_gaussian, constant:K, file:PATH. "
                "Exit codes: 0 done or --time-limit reached, 1 NaN/Inf, 2 bad input, 130/143 interrupted.")
     p.add_argument("--env", help="hopper, walker2d, ant, humanoid, reacher, halfcheetah (or toy: point, counter)")
-    p.add_argument("--algo", choices=["d2ac", "dsac", "sac", "sac_sdr"])
+    p.add_argument("--algo", choices=["d2ac", "dsac", "sac", "sac_sdr", "sac_aug", "bpql"])
     p.add_argument("--delay", help="observation delay spec (the paper's setting); same as --obs-delay")
     p.add_argument("--obs-delay", help="observation delay spec")
     p.add_argument("--action-delay", help="action delay spec")

@@ -53,9 +53,14 @@ class Trainer:
     run: Callable[[TrainState, int], tuple[TrainState, dict]] = struct.field(pytree_node=False)
 
 
-def transition_row(env_state: AutoResetState, action: jax.Array, next_state: AutoResetState) -> dict:
-    """What the buffer stores for one vector step; ``next_obs`` is pre-reset."""
-    return {
+def transition_row(env_state: AutoResetState, action: jax.Array, next_state: AutoResetState,
+                   history: bool = False) -> dict:
+    """What the buffer stores for one vector step; ``next_obs`` is pre-reset.
+
+    With ``history`` the row also keeps the last M actions sent before
+    ``action`` (the next history is that shifted by ``action``).
+    """
+    row = {
         "obs": env_state.obs,
         "action": action,
         "reward": next_state.reward,
@@ -63,6 +68,9 @@ def transition_row(env_state: AutoResetState, action: jax.Array, next_state: Aut
         "episode_end": next_state.done,
         "next_obs": next_state.info["final_obs"],
     }
+    if history:
+        row["history"] = env_state.info["action_history"]
+    return row
 
 
 def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
@@ -70,14 +78,16 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
     env = env or make_env(config.env, obs_delay=config.obs_delay, action_delay=config.action_delay,
                           episode_length=config.episode_length, backend=config.backend,
                           num_envs=config.num_envs)
-    agent = make_agent(config.agent(env.observation_size, env.action_size))
+    agent_config = config.agent(env.observation_size, env.action_size)
+    agent = make_agent(agent_config)
+    augmented = agent_config.history_size > 0
     window = config.window
     pmf = jnp.asarray(config.target_pmf, jnp.float32)
     n = config.num_envs
 
     def env_step(state: TrainState, action: jax.Array) -> tuple[TrainState, dict]:
         next_env = env.step(state.env, action)
-        buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env))
+        buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env, augmented))
         ret = state.episode_return + next_env.reward
         length = state.episode_length + 1
         done = next_env.done > 0
@@ -91,7 +101,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
     def init(key: jax.Array) -> TrainState:
         agent_key, env_key, warm_key, key = jax.random.split(key, 4)
         env_state = env.reset(env_key)
-        example = transition_row(env_state, jnp.zeros((n, env.action_size)), env_state)
+        example = transition_row(env_state, jnp.zeros((n, env.action_size)), env_state, augmented)
         state = TrainState(
             agent=agent.init(agent_key, pmf),
             env=env_state,
@@ -141,7 +151,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
                 batch = sample(keys[2 * i])
                 s, m = agent.critic_step(s, batch, keys[2 * i + 1])
                 critic_metrics.append(m)
-            s, actor_metrics = agent.actor_step(s, batch["obs"][:, 0], keys[-1])
+            s, actor_metrics = agent.actor_step(s, batch, keys[-1])
             summed = jax.tree.map(lambda *x: sum(x), *critic_metrics)
             return s, {**summed, **actor_metrics, "actor_updates": jnp.ones((), jnp.float32)}
 
@@ -149,7 +159,8 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
 
     def iteration(state: TrainState, _):
         key, act_key, update_key = jax.random.split(state.key, 3)
-        action = agent.act(state.agent.policy_params, state.env.obs, act_key)
+        action = agent.act(state.agent.policy_params, state.env.obs, act_key,
+                           history=state.env.info["action_history"])
         state, episodes = env_step(state.replace(key=key), action)
 
         agent_state, metrics = update_many(state.agent, state.buffer, update_key)

@@ -223,6 +223,10 @@ def test_window(algo):
         max_obs = max(i for i, p in enumerate(delays.get(obs).pmf) if p > 0)
         max_act = max(i for i, p in enumerate(delays.get(act).pmf) if p > 0)
         want = max_obs + max_act + 1 if sdr else 1
+        if algo == "bpql":  # BPQL's aligned critic looks d = round(mean total delay) steps ahead
+            mean = sum(i * p for i, p in enumerate(delays.get(obs).pmf)) + sum(
+                i * p for i, p in enumerate(delays.get(act).pmf))
+            want = int(round(mean)) + 1
         assert cfg.window == want, (algo, obs, act)
         assert len(cfg.target_pmf) == want
         assert abs(sum(cfg.target_pmf) - 1.0) < 1e-9

@@ -8,9 +8,16 @@ and where the next action comes from (target or live policy).
 
 A batch is a dict of ``[batch, window, ...]`` arrays (see
 :func:`d2ac_jax.buffer.sample`): ``obs``, ``action``, ``reward``,
-``terminal``, ``episode_end``, ``next_obs``. Only index 0 of ``obs`` and
-``action`` is the pair being trained; the whole window feeds the target. The
-``window`` target evaluations run as one batched network pass.
+``terminal``, ``episode_end``, ``next_obs`` and, for the state-augmentation
+baselines, ``history`` (``[batch, window, M, act_dim]``: the last M actions
+sent before ``action``, oldest first). Only index 0 of ``obs``, ``history``
+and ``action`` is the pair being trained; the whole window feeds the target.
+The ``window`` target evaluations run as one batched network pass.
+
+Inputs: the policy sees the delayed observation and, if
+``config.actor_history > 0``, the newest that many actions of the history
+(state augmentation); the critic likewise with ``config.critic_history``
+(BPQL projects its critic onto the observation alone).
 """
 
 from __future__ import annotations
@@ -74,14 +81,31 @@ def make_agent(config: AgentConfig) -> Agent:
     critic_tx = optax.adam(config.critic_lr)
     alpha_tx = optax.adam(config.alpha_lr)
     target_entropy = config.entropy_target
+    augmented = config.history_size > 0
+
+    def augment(obs: jax.Array, history: jax.Array | None, n: int) -> jax.Array:
+        """``obs`` [..., obs_dim] with the newest ``n`` actions of ``history`` [..., M, act] appended."""
+        if n == 0:
+            return obs
+        if history is None:
+            raise ValueError(f"{config.algo} needs the action history (info['action_history']) as input")
+        recent = history[..., history.shape[-2] - n:, :]
+        return jnp.concatenate([obs, recent.reshape(recent.shape[:-2] + (-1,))], axis=-1)
+
+    def actor_input(obs, history):
+        return augment(obs, history, config.actor_history)
+
+    def critic_input(obs, history):
+        return augment(obs, history, config.critic_history)
 
     def init(key: jax.Array, pmf: jax.Array) -> AgentState:
         """Fresh parameters; ``pmf`` ``[window]`` is the target's delay pmf."""
         pkey, ckey = jax.random.split(key)
         obs = jnp.zeros((1, config.obs_size))
+        history = jnp.zeros((1, config.history_size, config.action_size))
         act = jnp.zeros((1, config.action_size))
-        policy_params = policy.init(pkey, obs)
-        critic_params = critic.init(ckey, obs, act)
+        policy_params = policy.init(pkey, actor_input(obs, history))
+        critic_params = critic.init(ckey, critic_input(obs, history), act)
         log_alpha = jnp.asarray(config.init_log_alpha, jnp.float32)
         return AgentState(
             policy_params=policy_params,
@@ -97,8 +121,45 @@ def make_agent(config: AgentConfig) -> Agent:
             step=jnp.zeros((), jnp.int32),
         )
 
+    def aligned_critic_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
+        """BPQL: Q(o_{t+d}, a_t) <- r_{t+d} + gamma (Q'(o_{t+d+1}, a') - alpha log pi(a'|x_{t+1})).
+
+        With a delay of d steps the observation the agent sees at t + d is the
+        state a_t was applied in, and the reward it gets then is a_t's; the next
+        action is sampled from the policy on the augmented state x_{t+1}.
+        Windows with an episode end before index d are masked out.
+        """
+        d = batch["reward"].shape[1] - 1
+        alpha = jnp.exp(state.log_alpha)
+        action = batch["action"][:, 0]
+        next_history = jnp.concatenate([batch["history"][:, 0, 1:], action[:, None]], axis=1)
+        next_action, next_log_prob = sample_tanh_gaussian(
+            key, *policy.apply(state.policy_params, actor_input(batch["next_obs"][:, 0], next_history)))
+        next_q, _ = critic.apply(state.target_critic_params, batch["next_obs"][:, d], next_action)
+        next_value = jnp.min(next_q, axis=0) - alpha * next_log_prob
+        target = batch["reward"][:, d] + config.gamma * (1.0 - batch["terminal"][:, d]) * next_value
+        valid = jnp.prod(1.0 - batch["episode_end"][:, :d], axis=1)
+
+        def loss_fn(params):
+            mean, std = critic.apply(params, batch["obs"][:, d], action)
+            return losses.mse_critic_loss(mean, target, valid), (mean, std)
+
+        return _apply_critic(state, loss_fn, target, valid)
+
+    def _apply_critic(state, loss_fn, target, valid=None):
+        (loss, (mean, std)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.critic_params)
+        updates, critic_opt = critic_tx.update(grads, state.critic_opt, state.critic_params)
+        critic_params = optax.apply_updates(state.critic_params, updates)
+        metrics = {"critic_loss": loss, "q_mean": jnp.mean(mean), "q_std": jnp.mean(std),
+                   "target_mean": jnp.mean(target) if valid is None
+                   else jnp.sum(target * valid) / jnp.maximum(jnp.sum(valid), 1.0)}
+        return state.replace(critic_params=critic_params, critic_opt=critic_opt, step=state.step + 1), metrics
+
     def critic_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
+        if spec.aligned_critic:
+            return aligned_critic_step(state, batch, key)
         obs, action = batch["obs"][:, 0], batch["action"][:, 0]
+        history = batch["history"][:, 0] if augmented else None
         b, w = batch["reward"].shape
         if state.pmf.shape[0] != w:
             raise ValueError(f"batch window {w} does not match the pmf length {state.pmf.shape[0]}")
@@ -107,9 +168,15 @@ def make_agent(config: AgentConfig) -> Agent:
 
         # All window targets in one pass over [batch * window] next observations.
         next_obs = batch["next_obs"].reshape((b * w, -1))
+        next_history = None
+        if augmented:  # the history after sending `action`: shift in the action
+            next_history = jnp.concatenate([batch["history"][:, :, 1:], batch["action"][:, :, None]], axis=2)
+            next_history = next_history.reshape((b * w,) + next_history.shape[2:])
         next_policy = state.target_policy_params if spec.target_policy else state.policy_params
-        next_action, next_log_prob = sample_tanh_gaussian(act_key, *policy.apply(next_policy, next_obs))
-        next_mean, next_std = critic.apply(state.target_critic_params, next_obs, next_action)
+        next_action, next_log_prob = sample_tanh_gaussian(
+            act_key, *policy.apply(next_policy, actor_input(next_obs, next_history)))
+        next_mean, next_std = critic.apply(state.target_critic_params, critic_input(next_obs, next_history),
+                                           next_action)
         if spec.distributional:
             noise = jnp.clip(jax.random.normal(noise_key, next_mean.shape), -config.target_noise_clip,
                              config.target_noise_clip)
@@ -122,8 +189,10 @@ def make_agent(config: AgentConfig) -> Agent:
         weights = jax.vmap(sdr.sdr_weights, in_axes=(0, None))(batch["episode_end"], state.pmf)
         target = jax.lax.stop_gradient(jnp.sum(weights * step_y, axis=1))
 
+        critic_obs = critic_input(obs, history)
+
         def loss_fn(params):
-            mean, std = critic.apply(params, obs, action)
+            mean, std = critic.apply(params, critic_obs, action)
             if spec.distributional:
                 bounded = jnp.sum(weights * losses.bound_targets(step_y, mean[0], config.td_bound), axis=1)
                 loss = losses.dsac_critic_loss(mean[0], std[0], target, bounded, config.loss_stabiliser)
@@ -131,21 +200,24 @@ def make_agent(config: AgentConfig) -> Agent:
                 loss = losses.mse_critic_loss(mean, target)
             return loss, (mean, std)
 
-        (loss, (mean, std)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.critic_params)
-        updates, critic_opt = critic_tx.update(grads, state.critic_opt, state.critic_params)
-        critic_params = optax.apply_updates(state.critic_params, updates)
-        metrics = {"critic_loss": loss, "q_mean": jnp.mean(mean), "q_std": jnp.mean(std),
-                   "target_mean": jnp.mean(target)}
-        return state.replace(critic_params=critic_params, critic_opt=critic_opt, step=state.step + 1), metrics
+        return _apply_critic(state, loss_fn, target)
 
-    def actor_step(state: AgentState, obs: jax.Array, key: jax.Array) -> tuple[AgentState, Metrics]:
-        """Policy and temperature step on ``obs`` ``[batch, obs_dim]``, then Polyak targets."""
+    def actor_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
+        """Policy and temperature step on index 0 of the batch's windows, then Polyak targets."""
         alpha = jnp.exp(state.log_alpha)
+        obs = batch["obs"][:, 0]
+        history = batch["history"][:, 0] if augmented else None
+        policy_obs, critic_obs = actor_input(obs, history), critic_input(obs, history)
+        valid = None
+        if spec.aligned_critic:  # a_t acts on the state seen d steps later
+            d = batch["reward"].shape[1] - 1
+            critic_obs = batch["obs"][:, d]
+            valid = jnp.prod(1.0 - batch["episode_end"][:, :d], axis=1)
 
         def loss_fn(params):
-            new_action, log_prob = sample_tanh_gaussian(key, *policy.apply(params, obs))
-            q_mean, _ = critic.apply(state.critic_params, obs, new_action)
-            return losses.policy_loss(jnp.min(q_mean, axis=0), log_prob, alpha), log_prob
+            new_action, log_prob = sample_tanh_gaussian(key, *policy.apply(params, policy_obs))
+            q_mean, _ = critic.apply(state.critic_params, critic_obs, new_action)
+            return losses.policy_loss(jnp.min(q_mean, axis=0), log_prob, alpha, valid), log_prob
 
         (p_loss, log_prob), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.policy_params)
         updates, policy_opt = policy_tx.update(grads, state.policy_opt, state.policy_params)
@@ -176,23 +248,26 @@ def make_agent(config: AgentConfig) -> Agent:
         """
         critic_key, actor_key = jax.random.split(key)
         state, metrics = critic_step(state, batch, critic_key)
-        obs = batch["obs"][:, 0]
 
-        def skip(s, o, k):
-            del o, k
+        def skip(s, b, k):
+            del b, k
             return s, {name: jnp.zeros((), jnp.float32) for name in ACTOR_METRICS}
 
         do_actor = state.step % config.policy_delay == 0
-        state, actor_metrics = jax.lax.cond(do_actor, actor_step, skip, state, obs, actor_key)
+        state, actor_metrics = jax.lax.cond(do_actor, actor_step, skip, state, batch, actor_key)
         return state, {**metrics, **actor_metrics, "actor_updates": do_actor.astype(jnp.float32)}
 
-    def act(policy_params: Params, obs: jax.Array, key: jax.Array) -> jax.Array:
-        """Stochastic actions ``[..., act_dim]`` for exploration."""
-        return sample_tanh_gaussian(key, *policy.apply(policy_params, obs))[0]
+    def act(policy_params: Params, obs: jax.Array, key: jax.Array, history: jax.Array | None = None) -> jax.Array:
+        """Stochastic actions ``[..., act_dim]`` for exploration.
 
-    def act_deterministic(policy_params: Params, obs: jax.Array) -> jax.Array:
+        ``history`` (``[..., M, act_dim]``, the env's ``info['action_history']``)
+        is needed when the policy is state-augmented.
+        """
+        return sample_tanh_gaussian(key, *policy.apply(policy_params, actor_input(obs, history)))[0]
+
+    def act_deterministic(policy_params: Params, obs: jax.Array, history: jax.Array | None = None) -> jax.Array:
         """``tanh(mean)``: the evaluation policy."""
-        return jnp.tanh(policy.apply(policy_params, obs)[0])
+        return jnp.tanh(policy.apply(policy_params, actor_input(obs, history))[0])
 
     return Agent(init=init, update=update, critic_step=critic_step, actor_step=actor_step, act=act,
                  act_deterministic=act_deterministic)

@@ -104,14 +104,19 @@ class DelayedEnv:
         with the observation).
       obs_delay, action_delay: :class:`~d2ac_jax.delays.DelayDistribution` or
         spec strings accepted by :func:`d2ac_jax.delays.get`.
+      history_length: how many sent actions ``info['action_history']`` keeps;
+        default obs max delay + action max delay.
 
     ``reset(rng)`` and ``step(state, action)`` are pure, jittable and vmappable.
     """
 
-    def __init__(self, env: Env, obs_delay="none", action_delay="none"):
+    def __init__(self, env: Env, obs_delay="none", action_delay="none", history_length: int | None = None):
         self.env = env
         self.obs_delay = delays_lib.get(obs_delay)
         self.action_delay = delays_lib.get(action_delay)
+        if history_length is not None and (not isinstance(history_length, int) or history_length < 0):
+            raise ValueError(f"history_length must be a non-negative integer, got {history_length!r}")
+        self._history_length = history_length
         self._obs_pmf = jnp.asarray(self.obs_delay.pmf, jnp.float32)
         self._action_pmf = jnp.asarray(self.action_delay.pmf, jnp.float32)
 
@@ -130,6 +135,8 @@ class DelayedEnv:
     @property
     def history_length(self) -> int:
         """M: how many sent actions ``info['action_history']`` keeps."""
+        if self._history_length is not None:
+            return self._history_length
         return self.obs_delay.max_delay + self.action_delay.max_delay
 
     @property
