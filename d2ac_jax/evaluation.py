@@ -1,7 +1,7 @@
 """Deterministic-policy evaluation in the delayed (or undelayed) environment.
 
-``make_evaluate(trainer)`` returns ``evaluate(policy_params, key) -> returns``
-with ``returns`` of shape ``[episodes]``: each episode runs in its own copy of
+``make_evaluate(trainer)`` returns ``evaluate(policy_params, key,
+delay_index=0) -> returns`` with ``returns`` of shape ``[episodes]``: each episode runs in its own copy of
 the env (vmap) for at most ``episode_length + max total delay + 1`` agent
 steps, the longest an episode can last, inside one ``lax.scan``. Compile it
 once (jit, and vmap over seeds) and call it between training chunks.
@@ -27,11 +27,18 @@ def make_evaluate(trainer, episodes: int | None = None, delayed: bool = True) ->
     train_env: DelayedEnv = trainer.env.env
     # Undelayed, an augmented policy still gets its last M actions (now all applied).
     env = train_env if delayed else DelayedEnv(train_env.env, history_length=train_env.history_length)
-    horizon = config.episode_length + env.obs_delay.max_delay + env.action_delay.max_delay + 1
+    horizon = config.episode_length + env.max_obs_delay + env.max_action_delay + 1
     act = trainer.agent.act_deterministic
 
-    def evaluate(policy_params, key: jax.Array) -> jax.Array:
-        state = jax.vmap(env.reset)(jax.random.split(key, episodes))
+    table = trainer.delay_table
+
+    def evaluate(policy_params, key: jax.Array, delay_index: jax.Array | int = 0) -> jax.Array:
+        """Returns ``[episodes]`` under delay setting ``delay_index`` of ``trainer.delay_table``."""
+        if delayed:
+            pmfs = (table.obs_pmf[delay_index], table.action_pmf[delay_index])
+        else:
+            pmfs = (None, None)
+        state = jax.vmap(lambda k: env.reset(k, *pmfs))(jax.random.split(key, episodes))
 
         def step(carry, _):
             state, ret, alive = carry

@@ -23,6 +23,9 @@ from d2ac_jax.trainer import Trainer, TrainState
 
 __all__ = ["Sweep", "make_sweep", "seed_keys", "all_finite"]
 
+# Delay sweeps: ``make_train(config, delays=[(obs, action), ...])`` puts several
+# delay settings in one program; ``make_sweep`` then runs settings x seeds.
+
 
 def seed_keys(seed: int, num_seeds: int) -> jax.Array:
     """One raw PRNG key ``[num_seeds, 2]`` per seed; seed i of a sweep is reproducible alone."""
@@ -38,21 +41,39 @@ def all_finite(tree) -> jax.Array:
 
 @dataclasses.dataclass(frozen=True)
 class Sweep:
-    """Compiled multi-seed pieces of one run configuration."""
+    """Compiled multi-run pieces of one configuration: R = delay settings x seeds runs.
+
+    Run ``r`` is seed ``r % num_seeds`` of delay setting ``r // num_seeds``
+    (row of ``trainer.delay_table``); seed i gets the same key under every
+    delay setting, so settings are compared on common random numbers.
+    """
 
     trainer: Trainer
     num_seeds: int
     chunk_iterations: int
     sharding: NamedSharding | None
-    init: callable  # keys [S, 2] -> TrainState (leaves [S, ...])
-    run: callable  # TrainState -> (TrainState, metrics [S]), donates its input
-    evaluate: callable  # (policy_params [S], keys [S, 2]) -> returns [S, episodes]
+    init: callable  # keys [R, 2] -> TrainState (leaves [R, ...])
+    run: callable  # TrainState -> (TrainState, metrics [R]), donates its input
+    evaluate: callable  # (policy_params [R], keys [R, 2]) -> returns [R, episodes]
     evaluate_undelayed: callable | None
-    finite: callable  # TrainState -> [S] bool
+    finite: callable  # TrainState -> [R] bool
+
+    @property
+    def num_runs(self) -> int:
+        return len(self.trainer.delay_table) * self.num_seeds
+
+    @property
+    def delay_index(self) -> np.ndarray:
+        """[R] delay-table row of each run."""
+        return np.repeat(np.arange(len(self.trainer.delay_table)), self.num_seeds)
 
     @property
     def devices(self) -> int:
         return 1 if self.sharding is None else self.sharding.mesh.size
+
+    def run_keys(self, seed: int) -> jax.Array:
+        """[R, 2] keys: :func:`seed_keys` of the seeds, repeated for every delay setting."""
+        return jnp.tile(seed_keys(seed, self.num_seeds), (len(self.trainer.delay_table), 1))
 
     def abstract_state(self, keys: jax.Array):
         """Shapes, dtypes and shardings of the state ``init(keys)`` would build."""
@@ -62,24 +83,27 @@ class Sweep:
         return jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=self.sharding), shapes)
 
 
-def _seed_sharding(num_seeds: int) -> NamedSharding | None:
+def _run_sharding(num_runs: int) -> NamedSharding | None:
     devices = jax.devices()
-    n = math.gcd(num_seeds, len(devices))
+    n = math.gcd(num_runs, len(devices))
     if n <= 1:
         return None
-    mesh = Mesh(np.asarray(devices[:n]), ("seed",))
-    return NamedSharding(mesh, PartitionSpec("seed"))
+    mesh = Mesh(np.asarray(devices[:n]), ("run",))
+    return NamedSharding(mesh, PartitionSpec("run"))
 
 
 def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int) -> Sweep:
     """jit + vmap of init, ``run(·, chunk_iterations)``, evaluation and the finiteness check.
 
-    Seeds are sharded over ``gcd(num_seeds, device count)`` devices.
+    Runs (every delay setting of ``trainer.delay_table`` x ``num_seeds``) are
+    sharded over ``gcd(runs, device count)`` devices.
     """
-    sharding = _seed_sharding(num_seeds)
+    num_runs = len(trainer.delay_table) * num_seeds
+    sharding = _run_sharding(num_runs)
     shard = {} if sharding is None else {"out_shardings": sharding}
-    init = jax.jit(jax.vmap(trainer.init), **shard)
-    if num_seeds == 1:
+    delay_index = jnp.asarray(np.repeat(np.arange(len(trainer.delay_table)), num_seeds), jnp.int32)
+    init = jax.jit(lambda keys: jax.vmap(trainer.init)(keys, delay_index), **shard)
+    if num_runs == 1:
         # Same [1, ...] layout, unbatched program inside: a vmap would turn the
         # actor step's lax.cond into a select that runs both branches.
         def run_one(s):
@@ -89,9 +113,12 @@ def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int) -> Sweep
         run = jax.jit(run_one, donate_argnums=0)
     else:
         run = jax.jit(jax.vmap(lambda s: trainer.run(s, chunk_iterations)), donate_argnums=0, **shard)
-    evaluate = jax.jit(jax.vmap(make_evaluate(trainer)))
-    undelayed = jax.jit(jax.vmap(make_evaluate(trainer, delayed=False))) if trainer.config.eval_undelayed else None
+
+    def evaluator(delayed):
+        fn = jax.vmap(make_evaluate(trainer, delayed=delayed))
+        return jax.jit(lambda params, keys: fn(params, keys, delay_index))
+
+    undelayed = evaluator(False) if trainer.config.eval_undelayed else None
     finite = jax.jit(lambda s: all_finite(s.agent))
     return Sweep(trainer=trainer, num_seeds=num_seeds, chunk_iterations=chunk_iterations, sharding=sharding,
-                 init=init, run=run, evaluate=evaluate, evaluate_undelayed=undelayed, finite=finite)
-
+                 init=init, run=run, evaluate=evaluator(True), evaluate_undelayed=undelayed, finite=finite)

@@ -206,7 +206,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         write_config()
     trainer = make_train(cfg)
     sweep = make_sweep(trainer, cfg.num_seeds, sched.chunk_iterations)
-    keys = seed_keys(cfg.seed, cfg.num_seeds)
+    keys = sweep.run_keys(cfg.seed)
     device = jax.devices()[0]
     console.print(f"[bold]d2ac-jax[/] {cfg.algo} on {cfg.env}, obs delay {cfg.obs_delay}, action delay "
                   f"{cfg.action_delay}; {cfg.num_seeds} seed(s) x {cfg.num_envs} envs on {sweep.devices} "

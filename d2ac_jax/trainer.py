@@ -16,7 +16,8 @@ updates on sampled windows. Both are pure and vmap over seeds::
 
 from __future__ import annotations
 
-import functools
+import dataclasses
+import math
 from typing import Callable
 
 import jax
@@ -25,7 +26,8 @@ from flax import struct
 
 from d2ac_jax import buffer as buffer_lib
 from d2ac_jax.agents.actor_critic import ACTOR_METRICS, Agent, AgentState, make_agent
-from d2ac_jax.config import TrainConfig
+from d2ac_jax import delays as delays_lib
+from d2ac_jax.config import ALGORITHMS, TrainConfig
 from d2ac_jax.envs import TrainingEnv, make_env
 from d2ac_jax.envs.training import AutoResetState
 
@@ -45,11 +47,25 @@ class TrainState:
 
 
 @struct.dataclass
+class DelayTable:
+    """The delay settings one program can run, padded to common sizes; row i is setting i."""
+
+    names: tuple[str, ...] = struct.field(pytree_node=False)  # "obs_spec+action_spec"
+    obs_pmf: jax.Array  # [D, max_obs_delay + 1]
+    action_pmf: jax.Array  # [D, max_action_delay + 1]
+    target_pmf: jax.Array  # [D, window]
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+@struct.dataclass
 class Trainer:
     config: TrainConfig = struct.field(pytree_node=False)
     env: TrainingEnv = struct.field(pytree_node=False)
     agent: Agent = struct.field(pytree_node=False)
-    init: Callable[[jax.Array], TrainState] = struct.field(pytree_node=False)
+    delay_table: DelayTable
+    init: Callable[..., TrainState] = struct.field(pytree_node=False)
     run: Callable[[TrainState, int], tuple[TrainState, dict]] = struct.field(pytree_node=False)
 
 
@@ -73,17 +89,57 @@ def transition_row(env_state: AutoResetState, action: jax.Array, next_state: Aut
     return row
 
 
-def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
-    """Builds the compiled-program pieces of one run (one seed; vmap for more)."""
+def _delay_settings(config: TrainConfig, delays) -> list[TrainConfig]:
+    """One validated config per (obs_delay, action_delay) setting of a delay sweep."""
+    if delays is None:
+        return [config]
+    settings = [config.replace(obs_delay=o, action_delay=a) for o, a in delays]
+    if not settings:
+        raise ValueError("a delay sweep needs at least one (obs_delay, action_delay) pair")
+    spec = ALGORITHMS[config.algo]
+    if spec.aligned_critic and len({c.window for c in settings}) > 1:
+        raise ValueError(f"{config.algo} looks round(mean delay) steps ahead, which differs between "
+                         f"{[f'{c.obs_delay}+{c.action_delay}' for c in settings]}: run them separately")
+    return settings
+
+
+def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None) -> Trainer:
+    """Builds the compiled-program pieces of one run (one seed; vmap for more).
+
+    ``delays``: optional list of ``(obs_delay, action_delay)`` spec pairs run
+    by the same program (a delay sweep): the env's rings, the SDR window and
+    the action history are sized for the largest, each pmf is zero-padded, and
+    ``init(key, delay_index)`` picks row ``delay_index`` of ``trainer.delay_table``.
+    Without it the program runs ``config``'s own delays (``delay_index`` 0).
+    """
+    settings = _delay_settings(config, delays)
+    max_obs = max(delays_lib.get(c.obs_delay).max_delay for c in settings)
+    max_act = max(delays_lib.get(c.action_delay).max_delay for c in settings)
     env = env or make_env(config.env, obs_delay=config.obs_delay, action_delay=config.action_delay,
                           episode_length=config.episode_length, backend=config.backend,
-                          num_envs=config.num_envs)
+                          num_envs=config.num_envs, max_obs_delay=max_obs, max_action_delay=max_act)
+    window = max(c.window for c in settings)
     agent_config = config.agent(env.observation_size, env.action_size)
+    if delays is not None:  # inputs and history sized for the largest setting
+        per_setting = [c.agent(env.observation_size, env.action_size) for c in settings]
+        agent_config = dataclasses.replace(
+            agent_config, history_size=max(a.history_size for a in per_setting),
+            actor_history=max(a.actor_history for a in per_setting),
+            critic_history=max(a.critic_history for a in per_setting))
     agent = make_agent(agent_config)
     augmented = agent_config.history_size > 0
-    window = config.window
-    pmf = jnp.asarray(config.target_pmf, jnp.float32)
+    if augmented and agent_config.history_size != env.env.history_length:
+        raise ValueError(f"the env keeps {env.env.history_length} past actions, the agent needs "
+                         f"{agent_config.history_size}")
+    table_rows = [env.env.padded_pmfs(c.obs_delay, c.action_delay) for c in settings]
+    delay_table = DelayTable(
+        names=tuple(f"{c.obs_delay}+{c.action_delay}" for c in settings),
+        obs_pmf=jnp.stack([r[0] for r in table_rows]),
+        action_pmf=jnp.stack([r[1] for r in table_rows]),
+        target_pmf=jnp.stack([jnp.pad(jnp.asarray(c.target_pmf, jnp.float32), (0, window - c.window))
+                              for c in settings]))
     n = config.num_envs
+    warmup_iterations = max(math.ceil(config.warmup_steps / n), window)  # = config.warmup_iterations alone
 
     def env_step(state: TrainState, action: jax.Array) -> tuple[TrainState, dict]:
         next_env = env.step(state.env, action)
@@ -98,12 +154,13 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
                               episode_length=jnp.where(done, 0, length), env_steps=state.env_steps + n)
         return state, episodes
 
-    def init(key: jax.Array) -> TrainState:
+    def init(key: jax.Array, delay_index: jax.Array | int = 0) -> TrainState:
+        """A fresh run of delay setting ``delay_index``, its buffer filled by the warm-up."""
         agent_key, env_key, warm_key, key = jax.random.split(key, 4)
-        env_state = env.reset(env_key)
+        env_state = env.reset(env_key, delay_table.obs_pmf[delay_index], delay_table.action_pmf[delay_index])
         example = transition_row(env_state, jnp.zeros((n, env.action_size)), env_state, augmented)
         state = TrainState(
-            agent=agent.init(agent_key, pmf),
+            agent=agent.init(agent_key, delay_table.target_pmf[delay_index]),
             env=env_state,
             buffer=buffer_lib.init(config.buffer_rows, example),
             key=key,
@@ -117,7 +174,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
             action = jax.random.uniform(k, (n, env.action_size), minval=-1.0, maxval=1.0)
             return env_step(s, action)[0], None
 
-        state, _ = jax.lax.scan(warm, state, jax.random.split(warm_key, config.warmup_iterations))
+        state, _ = jax.lax.scan(warm, state, jax.random.split(warm_key, warmup_iterations))
         # Warm-up episodes are not the policy's: start the statistics afresh.
         return state
 
@@ -188,4 +245,4 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None) -> Trainer:
         metrics["episodes"] = count
         return state, metrics
 
-    return Trainer(config=config, env=env, agent=agent, init=init, run=run)
+    return Trainer(config=config, env=env, agent=agent, delay_table=delay_table, init=init, run=run)

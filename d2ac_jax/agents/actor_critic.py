@@ -132,7 +132,9 @@ def make_agent(config: AgentConfig) -> Agent:
         d = batch["reward"].shape[1] - 1
         alpha = jnp.exp(state.log_alpha)
         action = batch["action"][:, 0]
-        next_history = jnp.concatenate([batch["history"][:, 0, 1:], action[:, None]], axis=1)
+        next_history = None  # d = 0 (no delay): no history is kept, BPQL is SAC on the observation
+        if augmented:
+            next_history = jnp.concatenate([batch["history"][:, 0, 1:], action[:, None]], axis=1)
         next_action, next_log_prob = sample_tanh_gaussian(
             key, *policy.apply(state.policy_params, actor_input(batch["next_obs"][:, 0], next_history)))
         next_q, _ = critic.apply(state.target_critic_params, batch["next_obs"][:, d], next_action)

@@ -56,6 +56,8 @@ class DelayQueues:
     inner_truncated: jax.Array  # []
     t: jax.Array  # [] int32 agent steps since reset
     key: jax.Array  # PRNG key for the delays
+    obs_pmf: jax.Array  # [Lo] the observation delay pmf, zero-padded (data: sweeps vmap over it)
+    action_pmf: jax.Array  # [La] the action delay pmf, zero-padded
 
 
 @struct.dataclass
@@ -106,19 +108,38 @@ class DelayedEnv:
         spec strings accepted by :func:`d2ac_jax.delays.get`.
       history_length: how many sent actions ``info['action_history']`` keeps;
         default obs max delay + action max delay.
+      max_obs_delay, max_action_delay: ring sizes - 1, at least the delays'
+        max (the default). Larger rings let one program run several delay
+        distributions: pass each run's padded pmfs (:meth:`padded_pmfs`) to
+        ``reset``; they live in the state and survive auto-resets.
 
     ``reset(rng)`` and ``step(state, action)`` are pure, jittable and vmappable.
     """
 
-    def __init__(self, env: Env, obs_delay="none", action_delay="none", history_length: int | None = None):
+    def __init__(self, env: Env, obs_delay="none", action_delay="none", history_length: int | None = None,
+                 max_obs_delay: int | None = None, max_action_delay: int | None = None):
         self.env = env
         self.obs_delay = delays_lib.get(obs_delay)
         self.action_delay = delays_lib.get(action_delay)
         if history_length is not None and (not isinstance(history_length, int) or history_length < 0):
             raise ValueError(f"history_length must be a non-negative integer, got {history_length!r}")
         self._history_length = history_length
-        self._obs_pmf = jnp.asarray(self.obs_delay.pmf, jnp.float32)
-        self._action_pmf = jnp.asarray(self.action_delay.pmf, jnp.float32)
+        self.max_obs_delay = self.obs_delay.max_delay if max_obs_delay is None else max_obs_delay
+        self.max_action_delay = self.action_delay.max_delay if max_action_delay is None else max_action_delay
+        if self.max_obs_delay < self.obs_delay.max_delay or self.max_action_delay < self.action_delay.max_delay:
+            raise ValueError(f"ring sizes (max_obs_delay={self.max_obs_delay}, max_action_delay="
+                             f"{self.max_action_delay}) are smaller than the delays' max "
+                             f"({self.obs_delay.max_delay}, {self.action_delay.max_delay})")
+        self._obs_pmf, self._action_pmf = self.padded_pmfs(self.obs_delay, self.action_delay)
+
+    def padded_pmfs(self, obs_delay, action_delay) -> tuple[jax.Array, jax.Array]:
+        """``(obs_pmf [max_obs_delay + 1], action_pmf [max_action_delay + 1])`` for ``reset``."""
+        obs_delay, action_delay = delays_lib.get(obs_delay), delays_lib.get(action_delay)
+        if obs_delay.max_delay > self.max_obs_delay or action_delay.max_delay > self.max_action_delay:
+            raise ValueError(f"delays {obs_delay.name}/{action_delay.name} do not fit rings of "
+                             f"{self.max_obs_delay}/{self.max_action_delay} steps")
+        return (jnp.asarray(obs_delay.padded(self.max_obs_delay + 1), jnp.float32),
+                jnp.asarray(action_delay.padded(self.max_action_delay + 1), jnp.float32))
 
     @property
     def observation_size(self) -> int:
@@ -137,21 +158,28 @@ class DelayedEnv:
         """M: how many sent actions ``info['action_history']`` keeps."""
         if self._history_length is not None:
             return self._history_length
-        return self.obs_delay.max_delay + self.action_delay.max_delay
+        return self.max_obs_delay + self.max_action_delay
 
     @property
     def total_delay(self) -> delays_lib.DelayDistribution:
         """The pmf of observation + action delay (the SDR window of the learner)."""
         return delays_lib.joint(self.obs_delay, self.action_delay)
 
-    def reset(self, rng: jax.Array) -> DelayedState:
+    def reset(self, rng: jax.Array, obs_pmf: jax.Array | None = None,
+              action_pmf: jax.Array | None = None) -> DelayedState:
+        """A fresh episode; ``obs_pmf``/``action_pmf`` (padded) override the default delays."""
         inner_key, delay_key = jax.random.split(rng)
-        return self.reset_from(self.env.reset(inner_key), delay_key)
+        return self.reset_from(self.env.reset(inner_key), delay_key, obs_pmf, action_pmf)
 
-    def reset_from(self, inner: State, key: jax.Array) -> DelayedState:
+    def reset_from(self, inner: State, key: jax.Array, obs_pmf: jax.Array | None = None,
+                   action_pmf: jax.Array | None = None) -> DelayedState:
         """A fresh delayed state around an already reset inner state."""
-        lo = self.obs_delay.max_delay + 1
-        la = self.action_delay.max_delay + 1
+        lo = self.max_obs_delay + 1
+        la = self.max_action_delay + 1
+        obs_pmf = self._obs_pmf if obs_pmf is None else jnp.asarray(obs_pmf, jnp.float32)
+        action_pmf = self._action_pmf if action_pmf is None else jnp.asarray(action_pmf, jnp.float32)
+        if obs_pmf.shape != (lo,) or action_pmf.shape != (la,):
+            raise ValueError(f"pmfs of shapes {obs_pmf.shape}/{action_pmf.shape} do not fit rings of {lo}/{la}")
         obs = jnp.asarray(inner.obs)
         zero_f = jnp.zeros((), jnp.float32)
         zero_i = jnp.zeros((), jnp.int32)
@@ -173,6 +201,8 @@ class DelayedEnv:
             inner_truncated=truncated,
             t=zero_i,
             key=key,
+            obs_pmf=obs_pmf,
+            action_pmf=action_pmf,
         )
         info = {
             "terminated": terminated,
@@ -201,7 +231,7 @@ class DelayedEnv:
         # Action side: send a_t, apply the newest-sent action that has arrived.
         la = q.actions.shape[0]
         slot_a = t % la
-        d_a = delays_lib.sample_delays(action_key, self._action_pmf)
+        d_a = delays_lib.sample_delays(action_key, q.action_pmf)
         actions = _write(q.actions, slot_a, action)
         action_sent = _write(q.action_sent, slot_a, t)
         action_arrival = _write(q.action_arrival, slot_a, t + d_a)
@@ -224,7 +254,7 @@ class DelayedEnv:
         lo = q.obs.shape[0]
         now = t + 1
         slot_o = now % lo
-        d_o = delays_lib.sample_delays(obs_key, self._obs_pmf)
+        d_o = delays_lib.sample_delays(obs_key, q.obs_pmf)
         obs_ring = _write(q.obs, slot_o, jnp.asarray(inner.obs))
         cum_reward = _write(q.cum_reward, slot_o, inner_cum_reward)
         terminated = _write(q.terminated, slot_o, inner_terminated)
@@ -257,6 +287,8 @@ class DelayedEnv:
             inner_truncated=inner_truncated,
             t=now,
             key=key,
+            obs_pmf=q.obs_pmf,
+            action_pmf=q.action_pmf,
         )
         info = {
             "terminated": shown_terminated,

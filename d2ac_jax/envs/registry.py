@@ -36,7 +36,8 @@ def make_inner_env(name: str, episode_length: int = 1000, backend: str = "mjx") 
 
 
 def make_env(name: str, obs_delay="none", action_delay="none", episode_length: int = 1000,
-             backend: str = "mjx", num_envs: int = 1) -> TrainingEnv:
+             backend: str = "mjx", num_envs: int = 1, max_obs_delay: int | None = None,
+             max_action_delay: int | None = None) -> TrainingEnv:
     """A batched, auto-resetting delayed training env.
 
     Args:
@@ -47,6 +48,9 @@ def make_env(name: str, obs_delay="none", action_delay="none", episode_length: i
         observation like termination.
       backend: brax physics backend; ``mjx`` (brax's own default is ``generalized``).
       num_envs: parallel copies; ``reset(key)`` returns ``[num_envs, ...]`` states.
+      max_obs_delay, max_action_delay: ring sizes for running other delays in
+        the same program (see :class:`~d2ac_jax.envs.DelayedEnv`).
     """
     inner = make_inner_env(name, episode_length=episode_length, backend=backend)
-    return TrainingEnv(DelayedEnv(inner, obs_delay=obs_delay, action_delay=action_delay), num_envs)
+    return TrainingEnv(DelayedEnv(inner, obs_delay=obs_delay, action_delay=action_delay,
+                                  max_obs_delay=max_obs_delay, max_action_delay=max_action_delay), num_envs)

@@ -1,0 +1,97 @@
+"""Several delay distributions in one program: padded rings and pmfs as data."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from brax.envs.wrappers.training import EpisodeWrapper
+
+from d2ac_jax import delays
+from d2ac_jax.config import TrainConfig
+from d2ac_jax.envs import CounterEnv, DelayedEnv
+from d2ac_jax.sweep import make_sweep
+from d2ac_jax.trainer import make_train
+
+SETTINGS = [("constant:2", "none"), ("gamma", "constant:1")]
+
+
+def rollout(env, key, steps, pmfs=(None, None)):
+    state = env.reset(key, *pmfs)
+
+    def body(s, t):
+        s = env.step(s, jnp.full((1,), t, jnp.float32))
+        return s, (s.obs, s.reward, s.info["obs_age"], s.info["applied_action"])
+
+    return jax.lax.scan(body, state, jnp.arange(1.0, steps + 1))[1]
+
+
+def test_padded_rings_change_nothing():
+    """Bigger rings with zero-padded pmfs draw the same delays and show the same observations."""
+    inner = EpisodeWrapper(CounterEnv(terminate_at=25), 40, 1)
+    small = DelayedEnv(inner, obs_delay="uniform", action_delay="gamma")
+    big = DelayedEnv(inner, obs_delay="uniform", action_delay="gamma", max_obs_delay=20, max_action_delay=9)
+    assert big.history_length == 29 and small.history_length == 19
+    key = jax.random.PRNGKey(3)
+    a = jax.jit(lambda k: rollout(small, k, 60))(key)
+    b = jax.jit(lambda k: rollout(big, k, 60))(key)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_pmfs_are_data_under_vmap():
+    """One compiled env, two delay settings vmapped: each run sees its own constant delay."""
+    env = DelayedEnv(EpisodeWrapper(CounterEnv(), 100, 1), max_obs_delay=6, max_action_delay=3)
+    pmfs = [env.padded_pmfs(o, a) for o, a in [("constant:2", "constant:1"), ("constant:6", "constant:3")]]
+    obs_pmf, act_pmf = jnp.stack([p[0] for p in pmfs]), jnp.stack([p[1] for p in pmfs])
+    out = jax.jit(jax.vmap(lambda k, o, a: rollout(env, k, 30, (o, a)), in_axes=(None, 0, 0)))(
+        jax.random.PRNGKey(0), obs_pmf, act_pmf)
+    obs, _, age, applied = (np.asarray(x) for x in out)
+    t = np.arange(1, 31)
+    for run, (d_obs, d_act) in enumerate([(2, 1), (6, 3)]):
+        np.testing.assert_array_equal(age[run, 10:], d_obs)
+        # The counter's obs carries its step count: the one produced d_obs steps ago.
+        np.testing.assert_array_equal(obs[run, :, 0], np.maximum(t - d_obs, 0))
+        # Action a_t = t + 1 is applied d_act steps after it was sent (zeros before).
+        np.testing.assert_array_equal(applied[run, :, 0], np.where(t - 1 >= d_act, t - d_act, 0))
+    with pytest.raises(ValueError, match="do not fit"):
+        env.padded_pmfs("constant:7", "none")
+
+
+@pytest.fixture(scope="module")
+def sweep():
+    cfg = TrainConfig(env="counter", algo="d2ac", episode_length=12, num_envs=2, hidden=(16, 16), batch_size=8,
+                      buffer_size=400, warmup_steps=20, log_every=20, eval_episodes=2, num_seeds=2)
+    trainer = make_train(cfg, delays=SETTINGS)
+    return make_sweep(trainer, num_seeds=2, chunk_iterations=5)
+
+
+def test_delay_table(sweep):
+    table = sweep.trainer.delay_table
+    assert table.names == ("constant:2+none", "gamma+constant:1")
+    # Window: max total delay over the settings (gamma max 6 + 1) + 1.
+    assert table.target_pmf.shape == (2, 8)
+    want = np.zeros((2, 8))
+    want[0, 2] = 1.0
+    want[1, :8] = np.convolve(delays.get("gamma").pmf, delays.get("constant:1").pmf)
+    np.testing.assert_allclose(np.asarray(table.target_pmf), want, atol=1e-6)
+    assert table.obs_pmf.shape == (2, 7) and table.action_pmf.shape == (2, 2)
+
+
+def test_sweep_runs_settings_times_seeds(sweep):
+    keys = sweep.run_keys(0)
+    assert keys.shape == (4, 2) and sweep.num_runs == 4
+    np.testing.assert_array_equal(np.asarray(keys[:2]), np.asarray(keys[2:]))  # common seeds
+    state = sweep.init(keys)
+    np.testing.assert_array_equal(np.asarray(state.agent.pmf), np.asarray(sweep.trainer.delay_table.target_pmf)[
+        sweep.delay_index])
+    np.testing.assert_array_equal(np.asarray(state.env.env.queues.obs_pmf)[:, 0],
+                                  np.asarray(sweep.trainer.delay_table.obs_pmf)[sweep.delay_index])
+    # After the 10 warm-up steps (episodes last 12 + 2 steps) the constant:2 runs show
+    # observations exactly 2 steps old.
+    np.testing.assert_array_equal(np.asarray(state.env.env.info["steps"]), 10)
+    np.testing.assert_array_equal(np.asarray(state.env.env.info["obs_age"])[:2], 2)
+    state, metrics = sweep.run(state)
+    assert np.all(np.isfinite(np.asarray(metrics["critic_loss"])))
+    returns = np.asarray(sweep.evaluate(state.agent.policy_params, keys))
+    # The counter's reward sums to 1 + ... + 12 over an episode, whatever the delay.
+    np.testing.assert_allclose(returns, 78.0)
