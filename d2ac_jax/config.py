@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 from d2ac_jax import delays as delays_lib
 
-__all__ = ["ALGORITHMS", "AlgorithmSpec", "AgentConfig", "TrainConfig", "ConfigError", "from_dict", "load_yaml",
+__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnerConfig", "AgentConfig", "TrainConfig", "ConfigError", "from_dict", "load_yaml",
            "apply_overrides"]
 
 
@@ -62,12 +62,13 @@ def history_lengths(spec: AlgorithmSpec, total_delay: delays_lib.DelayDistributi
     return lengths[spec.actor_history], lengths[spec.critic_history]
 
 
-@dataclasses.dataclass(frozen=True)
-class AgentConfig:
-    """The learner. Defaults are the official D2AC ones."""
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class LearnerConfig:
+    """Learner hyperparameters, shared by :class:`AgentConfig` and :class:`TrainConfig`.
 
-    obs_size: int
-    action_size: int
+    Defaults are the official D2AC ones.
+    """
+
     algo: str = "d2ac"
     hidden: tuple[int, ...] = (256, 256, 256)
     activation: str = "gelu"
@@ -82,23 +83,15 @@ class AgentConfig:
     td_bound: float = 1.0
     loss_stabiliser: float = 0.1
     target_noise_clip: float = 3.0
-    history_size: int = 0  # M: past actions the batches carry (``history`` [..., M, action_size])
-    actor_history: int = 0  # how many of the newest of them the policy sees
-    critic_history: int = 0  # how many the critic sees
 
-    def __post_init__(self):
-        _check_fields(self)
-        for key in ("actor_history", "critic_history"):
-            if not 0 <= getattr(self, key) <= self.history_size:
-                raise ConfigError(f"{key}: must be in [0, history_size={self.history_size}], got {getattr(self, key)}")
+    def _validate_learner(self):
         if self.algo not in ALGORITHMS:
             raise ConfigError(f"algo: unknown algorithm {self.algo!r}; choose one of {', '.join(ALGORITHMS)}")
         from d2ac_jax.networks import ACTIVATIONS
 
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f"activation: unknown {self.activation!r}; choose one of {', '.join(ACTIVATIONS)}")
-        _positive(self, "obs_size", "action_size", "critic_lr", "policy_lr", "alpha_lr", "policy_delay",
-                  "td_bound", "target_noise_clip")
+        _positive(self, "critic_lr", "policy_lr", "alpha_lr", "policy_delay", "td_bound", "target_noise_clip")
         _non_negative(self, "loss_stabiliser")
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise ConfigError(f"hidden: layer widths must be positive integers, got {self.hidden}")
@@ -106,6 +99,28 @@ class AgentConfig:
             raise ConfigError(f"gamma: must be in [0, 1), got {self.gamma}")
         if not 0.0 < self.tau <= 1.0:
             raise ConfigError(f"tau: must be in (0, 1], got {self.tau}")
+
+
+LEARNER_KEYS = tuple(f.name for f in dataclasses.fields(LearnerConfig))
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class AgentConfig(LearnerConfig):
+    """The learner with the env's sizes filled in."""
+
+    obs_size: int
+    action_size: int
+    history_size: int = 0  # M: past actions the batches carry (``history`` [..., M, action_size])
+    actor_history: int = 0  # how many of the newest of them the policy sees
+    critic_history: int = 0  # how many the critic sees
+
+    def __post_init__(self):
+        _check_fields(self)
+        self._validate_learner()
+        _positive(self, "obs_size", "action_size")
+        for key in ("actor_history", "critic_history"):
+            if not 0 <= getattr(self, key) <= self.history_size:
+                raise ConfigError(f"{key}: must be in [0, history_size={self.history_size}], got {getattr(self, key)}")
 
     @property
     def spec(self) -> AlgorithmSpec:
@@ -116,16 +131,11 @@ class AgentConfig:
         return -float(self.action_size) if self.target_entropy is None else float(self.target_entropy)
 
 
-_AGENT_KEYS = tuple(f.name for f in dataclasses.fields(AgentConfig)
-                    if f.name not in ("obs_size", "action_size", "history_size", "actor_history", "critic_history"))
-
-
-@dataclasses.dataclass(frozen=True)
-class TrainConfig:
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class TrainConfig(LearnerConfig):
     """A training run. Step counts are environment steps (transitions) unless named otherwise."""
 
     env: str = "hopper"
-    algo: str = "d2ac"
     obs_delay: str = "none"
     action_delay: str = "none"
     episode_length: int = 1000
@@ -136,20 +146,7 @@ class TrainConfig:
     buffer_size: int = 1_000_000
     batch_size: int = 256
     warmup_steps: int = 10_000
-    # learner (see AgentConfig)
-    hidden: tuple[int, ...] = (256, 256, 256)
-    activation: str = "gelu"
-    critic_lr: float = 1e-4
-    policy_lr: float = 1e-4
-    alpha_lr: float = 3e-4
-    gamma: float = 0.99
-    tau: float = 0.005
-    init_log_alpha: float = 1.0
-    target_entropy: float | None = None
-    policy_delay: int = 2
-    td_bound: float = 1.0
-    loss_stabiliser: float = 0.1
-    target_noise_clip: float = 3.0
+    # (the learner's keys come from LearnerConfig)
     # product
     seed: int = 0
     num_seeds: int = 1
@@ -166,8 +163,7 @@ class TrainConfig:
 
         if self.env not in ENV_NAMES:
             raise ConfigError(f"env: unknown env {self.env!r}; choose one of {', '.join(ENV_NAMES)}")
-        if self.algo not in ALGORITHMS:
-            raise ConfigError(f"algo: unknown algorithm {self.algo!r}; choose one of {', '.join(ALGORITHMS)}")
+        self._validate_learner()
         for key in ("obs_delay", "action_delay"):
             try:
                 delays_lib.get(getattr(self, key))
@@ -188,7 +184,7 @@ class TrainConfig:
                               f"({rows} rows of {self.num_envs} envs)")
         if self.warmup_steps > self.buffer_size:
             raise ConfigError(f"warmup_steps: {self.warmup_steps} exceeds buffer_size={self.buffer_size}")
-        self.agent(1, 1)  # validates the learner fields
+        self.agent(1, 1)  # validates the derived history lengths
 
     @property
     def total_delay(self) -> delays_lib.DelayDistribution:
@@ -235,14 +231,16 @@ class TrainConfig:
         actor, critic = history_lengths(ALGORITHMS[self.algo], self.total_delay)
         return AgentConfig(obs_size=obs_size, action_size=action_size, history_size=self.history_size,
                            actor_history=actor, critic_history=critic,
-                           **{k: getattr(self, k) for k in _AGENT_KEYS})
+                           **{k: getattr(self, k) for k in LEARNER_KEYS})
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
-                for f in dataclasses.fields(self)}
+        """All keys, the run's first and then the learner's (the order of ``config.yaml``)."""
+        names = [f.name for f in dataclasses.fields(self) if f.name not in LEARNER_KEYS] + list(LEARNER_KEYS)
+        names.insert(1, names.pop(names.index("algo")))
+        return {k: (list(v) if isinstance(v := getattr(self, k), tuple) else v) for k in names}
 
 
 def _positive(cfg, *keys):
