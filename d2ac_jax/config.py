@@ -138,6 +138,9 @@ class TrainConfig(LearnerConfig):
     env: str = "hopper"
     obs_delay: str = "none"
     action_delay: str = "none"
+    # Observation delay specs trained side by side in one program (each with action_delay);
+    # empty: obs_delay alone. Runs are delay settings x seeds.
+    delay_sweep: tuple[str, ...] = ()
     episode_length: int = 1000
     backend: str = "mjx"
     num_envs: int = 20
@@ -169,6 +172,20 @@ class TrainConfig(LearnerConfig):
                 delays_lib.get(getattr(self, key))
             except ValueError as e:
                 raise ConfigError(f"{key}: {e}") from None
+        for spec in self.delay_sweep:
+            try:
+                delays_lib.get(spec)
+            except ValueError as e:
+                raise ConfigError(f"delay_sweep: {e}") from None
+        if len(set(self.delay_sweep)) != len(self.delay_sweep):
+            raise ConfigError(f"delay_sweep: repeated entries in {list(self.delay_sweep)}")
+        if self.delay_sweep:
+            windows = set()
+            for spec in self.delay_sweep:  # each setting must fit the buffer; BPQL needs one window
+                windows.add(self.replace(obs_delay=spec, delay_sweep=()).window)
+            if ALGORITHMS[self.algo].aligned_critic and len(windows) > 1:
+                raise ConfigError(f"delay_sweep: {self.algo} looks round(mean delay) steps ahead, which differs "
+                                  f"between {list(self.delay_sweep)}; sweep delays with the same rounded mean")
         _positive(self, "episode_length", "num_envs", "updates_per_step", "total_steps", "buffer_size",
                   "batch_size", "num_seeds", "eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints",
                   "log_every")
@@ -185,6 +202,16 @@ class TrainConfig(LearnerConfig):
         if self.warmup_steps > self.buffer_size:
             raise ConfigError(f"warmup_steps: {self.warmup_steps} exceeds buffer_size={self.buffer_size}")
         self.agent(1, 1)  # validates the derived history lengths
+
+    @property
+    def delay_settings(self) -> list[tuple[str, str]]:
+        """The (obs_delay, action_delay) pairs this run trains: the sweep's, or just its own."""
+        return [(d, self.action_delay) for d in self.delay_sweep] or [(self.obs_delay, self.action_delay)]
+
+    @property
+    def num_runs(self) -> int:
+        """Delay settings x seeds."""
+        return len(self.delay_settings) * self.num_seeds
 
     @property
     def total_delay(self) -> delays_lib.DelayDistribution:

@@ -1,6 +1,6 @@
 """Learning curves: ``python -m d2ac_jax.plot RUN_DIR [RUN_DIR ...] [-o FILE]``.
 
-One line per run: the mean over seeds of the evaluation return (from
+One line per run (per delay setting, for a delay-sweep run): the mean over seeds of the evaluation return (from
 ``eval.jsonl``) against env steps, with a band of one standard error of the
 mean over seeds. Writes ``learning_curves.png`` in the first run directory
 unless ``-o`` says otherwise.
@@ -17,17 +17,26 @@ import numpy as np
 
 from d2ac_jax.run_log import read_jsonl
 
-__all__ = ["curve", "plot_runs", "main"]
+__all__ = ["curve", "delays_in", "plot_runs", "main"]
 
 
-def curve(run_dir: str, metric: str = "return_mean", stream: str = "eval"):
-    """``(env_steps [T], mean [T], sem [T], num_seeds)`` over the seeds of one run."""
+def delays_in(run_dir: str, stream: str = "eval") -> list:
+    """The delay settings of a delay-sweep run directory (``[None]`` for a plain run)."""
+    rows = read_jsonl(os.path.join(run_dir, f"{stream}.jsonl"))
+    return list(dict.fromkeys(r.get("delay") for r in rows)) or [None]
+
+
+def curve(run_dir: str, metric: str = "return_mean", stream: str = "eval", delay: str | None = None):
+    """``(env_steps [T], mean [T], sem [T], num_seeds)`` over the seeds of one run.
+
+    In a delay-sweep directory, ``delay`` picks the setting.
+    """
     rows = read_jsonl(os.path.join(run_dir, f"{stream}.jsonl"))
     if not rows:
         raise ValueError(f"{run_dir}: no {stream}.jsonl rows; is it a d2ac-jax run directory?")
     by_step = defaultdict(list)
     for r in rows:
-        if r.get(metric) is not None:
+        if r.get(metric) is not None and r.get("delay") == delay:
             by_step[r["env_steps"]].append(r[metric])
     if not by_step:
         raise ValueError(f"{run_dir}: no {metric!r} values in {stream}.jsonl; "
@@ -39,16 +48,17 @@ def curve(run_dir: str, metric: str = "return_mean", stream: str = "eval"):
     return steps, mean, sem, max(v.size for v in vals)
 
 
-def _label(run_dir: str) -> str:
+def _label(run_dir: str, sweep_delay: str | None = None) -> str:
     import yaml
 
     path = os.path.join(run_dir, "config.yaml")
     if os.path.exists(path):
         with open(path) as f:
             c = yaml.safe_load(f)
-        delay = c["obs_delay"] if c.get("action_delay", "none") == "none" else f"{c['obs_delay']}+{c['action_delay']}"
+        obs = sweep_delay or c["obs_delay"]
+        delay = obs if c.get("action_delay", "none") == "none" else f"{obs}+{c['action_delay']}"
         return f"{c['algo']} {c['env']} {delay}"
-    return os.path.basename(os.path.normpath(run_dir))
+    return os.path.basename(os.path.normpath(run_dir)) + (f" {sweep_delay}" if sweep_delay else "")
 
 
 def plot_runs(run_dirs: list[str], out: str, metric: str = "return_mean", title: str | None = None) -> str:
@@ -59,9 +69,10 @@ def plot_runs(run_dirs: list[str], out: str, metric: str = "return_mean", title:
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for run_dir in run_dirs:
-        steps, mean, sem, seeds = curve(run_dir, metric)
-        line, = ax.plot(steps, mean, label=f"{_label(run_dir)} ({seeds} seed{'s' if seeds > 1 else ''})")
-        ax.fill_between(steps, mean - sem, mean + sem, color=line.get_color(), alpha=0.25, linewidth=0)
+        for delay in delays_in(run_dir):  # one line per delay setting of a sweep
+            steps, mean, sem, seeds = curve(run_dir, metric, delay=delay)
+            line, = ax.plot(steps, mean, label=f"{_label(run_dir, delay)} ({seeds} seed{'s' if seeds > 1 else ''})")
+            ax.fill_between(steps, mean - sem, mean + sem, color=line.get_color(), alpha=0.25, linewidth=0)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("evaluation return (mean ± s.e.m. over seeds)")
     ax.set_title(title or "learning curves")

@@ -2,12 +2,12 @@
 
 Files under the run directory::
 
-    train.jsonl / train.csv   one row per seed per logged chunk
-    eval.jsonl  / eval.csv    one row per seed per evaluation
-    tb/seed_<i>/              TensorBoard events (tensorboardX)
+    train.jsonl / train.csv   one row per run (seed) per logged chunk
+    eval.jsonl  / eval.csv    one row per run (seed) per evaluation
+    tb/seed_<i>/              TensorBoard events (tensorboardX); tb/<delay>_seed_<i>/ in a delay sweep
 
 Every row has ``seed``, ``env_steps``, ``updates`` and ``wall_time`` (s since
-the run started, summed over resumes). On resume, rows past the restored
+the run started, summed over resumes); rows of a delay sweep also ``delay``. On resume, rows past the restored
 checkpoint are dropped so no step is logged twice.
 """
 
@@ -39,15 +39,20 @@ def read_jsonl(path: str) -> list[dict]:
 
 
 class RunLog:
-    def __init__(self, directory: str, num_seeds: int, tensorboard: bool = True, purge_step: int | None = None):
+    def __init__(self, directory: str, num_seeds: int, tensorboard: bool = True, purge_step: int | None = None,
+                 delays: list[str] | None = None):
+        """``num_seeds`` runs, or ``len(delays) * num_seeds`` when ``delays`` names a sweep's settings."""
         self.directory = directory
-        self.num_seeds = num_seeds
+        self.labels = ([{"seed": i} for i in range(num_seeds)] if not delays else
+                       [{"seed": i, "delay": d} for d in delays for i in range(num_seeds)])
         os.makedirs(directory, exist_ok=True)
         self._writers = None
         if tensorboard:
             from tensorboardX import SummaryWriter
 
-            self._writers = [SummaryWriter(os.path.join(directory, "tb", f"seed_{i}"), purge_step=purge_step) for i in range(num_seeds)]
+            names = [f"seed_{lab['seed']}" if "delay" not in lab else
+                     f"{lab['delay'].replace(':', '').replace('/', '_')}_seed_{lab['seed']}" for lab in self.labels]
+            self._writers = [SummaryWriter(os.path.join(directory, "tb", n), purge_step=purge_step) for n in names]
 
     def truncate_after(self, env_steps: int) -> None:
         """Drops rows logged after ``env_steps`` (the checkpoint a resume starts from)."""
@@ -57,17 +62,17 @@ class RunLog:
 
     def write(self, stream: str, env_steps: int, updates: int, wall_time: float,
               metrics: Mapping[str, np.ndarray]) -> None:
-        """``metrics``: name -> array ``[num_seeds]``."""
+        """``metrics``: name -> array ``[runs]`` (runs in the order of ``self.labels``)."""
         rows = []
-        for seed in range(self.num_seeds):
-            row = {"seed": seed, "env_steps": int(env_steps), "updates": int(updates),
+        for run, label in enumerate(self.labels):
+            row = {**label, "env_steps": int(env_steps), "updates": int(updates),
                    "wall_time": round(float(wall_time), 3)}
-            row.update({k: _clean(np.asarray(v).reshape(-1)[seed]) for k, v in sorted(metrics.items())})
+            row.update({k: _clean(np.asarray(v).reshape(-1)[run]) for k, v in sorted(metrics.items())})
             rows.append(row)
             if self._writers:
                 for k, v in row.items():
-                    if k not in ("seed", "env_steps") and v is not None:
-                        self._writers[seed].add_scalar(f"{stream}/{k}", v, env_steps)
+                    if k not in ("seed", "delay", "env_steps") and v is not None:
+                        self._writers[run].add_scalar(f"{stream}/{k}", v, env_steps)
         with open(self._path(stream, "jsonl"), "a") as f:
             for row in rows:
                 f.write(json.dumps(row) + "\n")

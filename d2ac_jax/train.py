@@ -49,6 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--delay", help="observation delay spec (the paper's setting); same as --obs-delay")
     p.add_argument("--obs-delay", help="observation delay spec")
     p.add_argument("--action-delay", help="action delay spec")
+    p.add_argument("--delays", metavar="SPEC,SPEC,...",
+                   help="observation delays trained side by side in one program (a delay sweep)")
     p.add_argument("--seeds", type=int, help="number of seeds trained together (vmapped, sharded over devices)")
     p.add_argument("--seed", type=int, help="base seed")
     p.add_argument("--total-steps", type=int, help="environment steps per seed, warm-up included")
@@ -74,7 +76,8 @@ def _flag_values(args) -> dict:
         raise UsageError("--delay and --obs-delay disagree; give one of them")
     mapping = {"env": args.env, "algo": args.algo, "obs_delay": obs_delay, "action_delay": args.action_delay,
                "num_seeds": args.seeds, "seed": args.seed, "total_steps": args.total_steps,
-               "num_envs": args.num_envs, "eval_every": args.eval_every, "checkpoint_every": args.checkpoint_every}
+               "num_envs": args.num_envs, "eval_every": args.eval_every, "checkpoint_every": args.checkpoint_every,
+               "delay_sweep": tuple(d.strip() for d in args.delays.split(",") if d.strip()) if args.delays else None}
     return {k: v for k, v in mapping.items() if v is not None}
 
 
@@ -185,7 +188,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     from d2ac_jax.checkpoint import Checkpointer
     from d2ac_jax.evaluation import mean_and_sem
     from d2ac_jax.run_log import RunLog
-    from d2ac_jax.sweep import make_sweep, seed_keys
+    from d2ac_jax.sweep import make_sweep
     from d2ac_jax.trainer import make_train
 
     console = console or Console(stderr=True, soft_wrap=True)
@@ -204,13 +207,19 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
 
     if not resume:
         write_config()
-    trainer = make_train(cfg)
+    trainer = make_train(cfg, delays=cfg.delay_settings if cfg.delay_sweep else None)
     sweep = make_sweep(trainer, cfg.num_seeds, sched.chunk_iterations)
     keys = sweep.run_keys(cfg.seed)
+    runs = sweep.num_runs
     device = jax.devices()[0]
-    console.print(f"[bold]d2ac-jax[/] {cfg.algo} on {cfg.env}, obs delay {cfg.obs_delay}, action delay "
-                  f"{cfg.action_delay}; {cfg.num_seeds} seed(s) x {cfg.num_envs} envs on {sweep.devices} "
+    obs_delays = ", ".join(cfg.delay_sweep) if cfg.delay_sweep else cfg.obs_delay
+    console.print(f"[bold]d2ac-jax[/] {cfg.algo} on {cfg.env}, obs delay {obs_delays}, action delay "
+                  f"{cfg.action_delay}; {runs} run(s) ({len(cfg.delay_settings)} delay setting(s) x "
+                  f"{cfg.num_seeds} seed(s)) x {cfg.num_envs} envs on {sweep.devices} "
                   f"{device.platform} device(s) ({device.device_kind}), jax {jax.__version__}")
+    if runs > 1 and cfg.updates_per_step % cfg.policy_delay:
+        console.print(f"note: updates_per_step={cfg.updates_per_step} is not a multiple of policy_delay="
+                      f"{cfg.policy_delay}: under the run vmap every update also computes the actor step")
 
     progress_meta = {"iterations": 0, "wall_time": 0.0, "next_eval": 0, "next_checkpoint": cfg.checkpoint_every}
     t0 = time.time()
@@ -227,7 +236,8 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                   f"in {time.time() - t0:.1f} s")
     iterations = progress_meta["iterations"]
     log = RunLog(out_dir, cfg.num_seeds, tensorboard=tensorboard,
-                 purge_step=sched.env_steps(iterations) + 1 if resume else None)
+                 purge_step=sched.env_steps(iterations) + 1 if resume else None,
+                 delays=list(cfg.delay_sweep) or None)
     last_eval = {"text": "-"}
     if resume:
         log.truncate_after(sched.env_steps(iterations))
@@ -257,20 +267,17 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
 
     def evaluate():
         env_steps = sched.env_steps(iterations)
-        eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, env_steps))(seed_keys(cfg.seed + 1_000_003,
-                                                                                  cfg.num_seeds))
+        eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, env_steps))(sweep.run_keys(cfg.seed + 1_000_003))
         returns = np.asarray(jax.device_get(sweep.evaluate(state.agent.policy_params, eval_keys)))
         metrics = {"return_mean": returns.mean(axis=1),
                    "return_sem": returns.std(axis=1, ddof=1) / np.sqrt(returns.shape[1])
-                   if returns.shape[1] > 1 else np.zeros(cfg.num_seeds)}
+                   if returns.shape[1] > 1 else np.zeros(runs)}
         if sweep.evaluate_undelayed is not None:
             undelayed = np.asarray(jax.device_get(sweep.evaluate_undelayed(state.agent.policy_params, eval_keys)))
             metrics["undelayed_return_mean"] = undelayed.mean(axis=1)
         log.write("eval", env_steps, sched.updates(iterations), wall(), metrics)
-        mean, sem = mean_and_sem(metrics["return_mean"])
-        last_eval["text"] = f"{mean:.1f} ± {sem:.1f}"
-        last_eval["per_seed"] = metrics["return_mean"].tolist()
-        return mean, sem
+        last_eval.update(_eval_summary(metrics["return_mean"].tolist(), log.labels))
+        return last_eval["text"]
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -296,8 +303,10 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
             bad = np.flatnonzero(~(finite & losses_ok))
             if bad.size:
                 first, last = sched.env_steps(iterations), sched.env_steps(iterations + sched.chunk_iterations)
-                console.print(f"[red]error:[/] NaN or Inf in the losses or parameters of seed(s) "
-                              f"{bad.tolist()} between env steps {first} and {last} (update "
+                names = [" ".join(f"{k} {v}" for k, v in log.labels[i].items()) for i in bad]
+                console.print(f"[red]error:[/] NaN or Inf in the losses or parameters of "
+                              f"{', '.join(names)} (seed(s) {bad.tolist()} of the sweep) "
+                              f"between env steps {first} and {last} (update "
                               f"{sched.updates(iterations)} to {sched.updates(iterations + sched.chunk_iterations)}); "
                               f"stopped. " + (f"The last good checkpoint is {ckpt.directory}/{ckpt.latest_step()}"
                                               if ckpt.latest_step() is not None else "No checkpoint was saved yet."))
@@ -306,18 +315,18 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
             state = new_state
             iterations += sched.chunk_iterations
             env_steps = sched.env_steps(iterations)
-            rate_env = sched.chunk_iterations * cfg.num_envs * cfg.num_seeds / chunk_seconds
-            rate_upd = sched.updates(sched.chunk_iterations) * cfg.num_seeds / chunk_seconds
+            rate_env = sched.chunk_iterations * cfg.num_envs * runs / chunk_seconds
+            rate_upd = sched.updates(sched.chunk_iterations) * runs / chunk_seconds
             log.write("train", env_steps, sched.updates(iterations), wall(),
-                      {**metrics, "env_steps_per_s": np.full(cfg.num_seeds, rate_env / cfg.num_seeds),
-                       "updates_per_s": np.full(cfg.num_seeds, rate_upd / cfg.num_seeds)})
+                      {**metrics, "env_steps_per_s": np.full(runs, rate_env / runs),
+                       "updates_per_s": np.full(runs, rate_upd / runs)})
             finished = iterations >= sched.total_iterations
             if env_steps >= progress_meta["next_eval"] + cfg.eval_every or finished:
-                mean, sem = evaluate()
+                text = evaluate()
                 progress_meta["next_eval"] = env_steps
                 if not console.is_terminal:
-                    console.print(f"env step {env_steps:,}: eval return {mean:.1f} ± {sem:.1f} over seeds; "
-                                  f"{rate_env:,.0f} env steps/s, {rate_upd:,.0f} updates/s (all seeds)")
+                    console.print(f"env step {env_steps:,}: eval return {text} over seeds; "
+                                  f"{rate_env:,.0f} env steps/s, {rate_upd:,.0f} updates/s (all runs)")
             bar.update(task, completed=env_steps, eval=last_eval["text"],
                        rates=f"{rate_env:,.0f} env/s {rate_upd:,.0f} upd/s")
             if finished:
@@ -343,6 +352,8 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     summary = {"finished": finished, "env_steps": sched.env_steps(iterations), "updates": sched.updates(iterations),
                "wall_time_s": round(wall(), 1), "eval_return_per_seed": last_eval.get("per_seed"),
                "eval_return": last_eval["text"], "config": cfg.to_dict()}
+    if cfg.delay_sweep:
+        summary["eval_return_per_delay"] = last_eval.get("per_delay")
     with open(os.path.join(out_dir, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)
     if finished:
@@ -361,9 +372,24 @@ def _last_eval(out_dir: str) -> dict:
     if not rows:
         return {}
     step = max(r["env_steps"] for r in rows)
-    per_seed = [r["return_mean"] for r in sorted(rows, key=lambda r: r["seed"]) if r["env_steps"] == step]
-    mean, sem = mean_and_sem(per_seed)
-    return {"text": f"{mean:.1f} ± {sem:.1f}", "per_seed": per_seed}
+    last = [r for r in rows if r["env_steps"] == step]  # written in run order
+    labels = [{k: r[k] for k in ("seed", "delay") if k in r} for r in last]
+    return _eval_summary([r["return_mean"] for r in last], labels)
+
+
+def _eval_summary(returns: list[float], labels: list[dict]) -> dict:
+    """Mean ± s.e.m. over seeds, per delay setting when the run is a delay sweep."""
+    from d2ac_jax.evaluation import mean_and_sem
+
+    groups: dict = {}
+    for r, label in zip(returns, labels):
+        groups.setdefault(label.get("delay"), []).append(r)
+    if list(groups) == [None]:
+        mean, sem = mean_and_sem(returns)
+        return {"text": f"{mean:.1f} ± {sem:.1f}", "per_seed": returns}
+    per_delay = {d: dict(zip(("mean", "sem"), mean_and_sem(v)), per_seed=v) for d, v in groups.items()}
+    text = "; ".join(f"{d} {v['mean']:.1f} ± {v['sem']:.1f}" for d, v in per_delay.items())
+    return {"text": text, "per_seed": returns, "per_delay": per_delay}
 
 
 def dry_run(cfg, out_dir: str) -> int:

@@ -27,7 +27,7 @@ from flax import struct
 from d2ac_jax import buffer as buffer_lib
 from d2ac_jax.agents.actor_critic import ACTOR_METRICS, Agent, AgentState, make_agent
 from d2ac_jax import delays as delays_lib
-from d2ac_jax.config import ALGORITHMS, TrainConfig
+from d2ac_jax.config import ALGORITHMS, ConfigError, TrainConfig
 from d2ac_jax.envs import TrainingEnv, make_env
 from d2ac_jax.envs.training import AutoResetState
 
@@ -98,7 +98,7 @@ def _delay_settings(config: TrainConfig, delays) -> list[TrainConfig]:
         raise ValueError("a delay sweep needs at least one (obs_delay, action_delay) pair")
     spec = ALGORITHMS[config.algo]
     if spec.aligned_critic and len({c.window for c in settings}) > 1:
-        raise ValueError(f"{config.algo} looks round(mean delay) steps ahead, which differs between "
+        raise ConfigError(f"delays: {config.algo} looks round(mean delay) steps ahead, which differs between "
                          f"{[f'{c.obs_delay}+{c.action_delay}' for c in settings]}: run them separately")
     return settings
 

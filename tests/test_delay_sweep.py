@@ -95,3 +95,62 @@ def test_sweep_runs_settings_times_seeds(sweep):
     returns = np.asarray(sweep.evaluate(state.agent.policy_params, keys))
     # The counter's reward sums to 1 + ... + 12 over an episode, whatever the delay.
     np.testing.assert_allclose(returns, 78.0)
+
+
+TINY = ["--env", "point", "--set", "hidden=[16,16]", "--set", "episode_length=10", "--num-envs", "2",
+        "--set", "warmup_steps=40", "--set", "log_every=80", "--eval-every", "200", "--set", "eval_episodes=2",
+        "--set", "batch_size=8", "--set", "buffer_size=400", "--no-tensorboard"]
+
+
+@pytest.fixture(scope="module")
+def cli_sweep(tmp_path_factory):
+    from d2ac_jax import train as train_cli
+
+    out = str(tmp_path_factory.mktemp("sweep") / "run")
+    rc = train_cli.main(TINY + ["--delays", "constant:1,gamma", "--seeds", "2", "--total-steps", "360",
+                                "--out", out])
+    assert rc == 0
+    return out
+
+
+def test_cli_delay_sweep_logs_every_setting_and_seed(cli_sweep):
+    import json
+    import os
+
+    from d2ac_jax.run_log import read_jsonl
+
+    rows = read_jsonl(os.path.join(cli_sweep, "eval.jsonl"))
+    last = max(r["env_steps"] for r in rows)
+    labels = [(r["delay"], r["seed"]) for r in rows if r["env_steps"] == last]
+    assert labels == [("constant:1", 0), ("constant:1", 1), ("gamma", 0), ("gamma", 1)]
+    with open(os.path.join(cli_sweep, "summary.json")) as f:
+        summary = json.load(f)
+    per_delay = summary["eval_return_per_delay"]
+    assert set(per_delay) == {"constant:1", "gamma"}
+    for delay, stats in per_delay.items():
+        vals = [r["return_mean"] for r in rows if r["env_steps"] == last and r["delay"] == delay]
+        assert stats["per_seed"] == vals and stats["mean"] == pytest.approx(np.mean(vals))
+
+
+def test_cli_delay_sweep_resumes_and_plots(cli_sweep, tmp_path):
+    from d2ac_jax import plot as plot_cli
+    from d2ac_jax import train as train_cli
+
+    assert train_cli.main(["--resume", cli_sweep, "--total-steps", "520"]) == 0
+    assert plot_cli.delays_in(cli_sweep) == ["constant:1", "gamma"]
+    steps, mean, sem, seeds = plot_cli.curve(cli_sweep, delay="gamma")
+    assert seeds == 2 and steps[-1] >= 520
+    out = str(tmp_path / "c.png")
+    assert plot_cli.main([cli_sweep, "-o", out]) == 0
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--delays", "gamma,gamma"], "delay_sweep: repeated"),
+    (["--delays", "gamma,bogus"], "delay_sweep: unknown delay spec"),
+    (["--delays", "constant:1,uniform", "--algo", "bpql"], "delay_sweep: bpql"),
+])
+def test_cli_delay_sweep_bad_input(args, match, tmp_path, capsys):
+    from d2ac_jax import train as train_cli
+
+    assert train_cli.main(TINY + args + ["--out", str(tmp_path / "r")]) == 2
+    assert match in capsys.readouterr().err
