@@ -1,0 +1,299 @@
+"""The paper's comparisons from real runs: algorithms x delays x envs x seeds.
+
+    python experiments/paper_table.py --out results/paper --time-limit 540      # GPU, repeat until done
+    python experiments/paper_table.py --quick --out /tmp/paper                  # CPU smoke run
+
+Each (env, algorithm) is ONE training program: every delay setting and seed
+runs side by side (``python -m d2ac_jax.train --delays ...``), in its own run
+directory ``OUT/<env>_<algo>`` (BPQL, whose critic looks round(mean delay)
+steps ahead, gets one directory per distinct rounded mean). The script is
+resumable: finished directories are skipped, unfinished ones resumed from
+their last checkpoint, and ``--time-limit`` (seconds for this invocation)
+stops cleanly so a GPU job fits its per-command limit; run it again to go on.
+Exit code 0 when every run has finished, 3 when some are left.
+
+When all runs are done (or with ``--table-only``) it writes ``OUT/RESULTS.md``:
+final evaluation return, mean ± s.e.m. over seeds, best within one s.e.m. of
+the best in bold, the paper's numbers beside ours, and per env and delay the
+check "D2AC beats SAC by more than the combined s.e.m."
+(sqrt(sem_d2ac^2 + sem_sac^2)); plus one learning-curve PNG per env and delay.
+The curves of any run directory can be redrawn with ``python -m d2ac_jax.plot DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+
+from d2ac_jax import delays as delays_lib  # noqa: E402
+
+ALGOS = ("d2ac", "dsac", "sac", "sac_sdr", "sac_aug", "bpql")
+DELAYS = ("gamma", "uniform", "double_gaussian", "constant:5")
+ENVS = ("hopper", "walker2d")
+ALGO_NAMES = {"d2ac": "D2AC", "dsac": "DSAC", "sac": "SAC", "sac_sdr": "SAC+SDR", "sac_aug": "State Aug-MLP",
+              "bpql": "BPQL"}
+DELAY_NAMES = {"gamma": "Gamma", "uniform": "Uniform", "double_gaussian": "Double Gaussian",
+               "constant:5": "Constant 5"}
+
+# The paper's Tables 1 and 3 (1M global steps, 8 seeds, Gymnasium MuJoCo v4): (mean, s.e.m.).
+PAPER = {
+    ("walker2d", "gamma"): {"d2ac": (4584.5, 595.6), "sac_aug": (3703.3, 503.4), "bpql": (2365.1, 880.1),
+                            "sac": (2020.7, 1208.8), "sac_sdr": (3376.9, 576.7)},
+    ("hopper", "gamma"): {"d2ac": (3331.0, 323.4), "sac_aug": (2753.1, 571.7), "bpql": (2414.9, 447.3),
+                          "sac": (1574.4, 767.5), "sac_sdr": (3184.5, 140.6)},
+    ("walker2d", "double_gaussian"): {"d2ac": (4680.8, 741.7), "sac_aug": (2624.9, 911.5), "bpql": (517.3, 88.3),
+                                      "sac": (190.8, 262.6), "sac_sdr": (3052.1, 733.9)},
+    ("hopper", "double_gaussian"): {"d2ac": (3091.1, 284.0), "sac_aug": (2731.1, 446.0), "bpql": (752.5, 465.9),
+                                    "sac": (277.7, 149.0), "sac_sdr": (1628.2, 1094.5)},
+    ("walker2d", "uniform"): {"d2ac": (4266.8, 523.6), "sac_aug": (2568.2, 1154.8), "bpql": (360.6, 70.6)},
+    ("hopper", "uniform"): {"d2ac": (2827.3, 235.9), "sac_aug": (1904.7, 506.6), "bpql": (546.9, 253.4)},
+    ("walker2d", "constant:5"): {"d2ac": (4564.2, 377.4), "sac_aug": (3355.7, 793.7), "bpql": (4250.3, 409.9)},
+    ("hopper", "constant:5"): {"d2ac": (2947.8, 235.8), "sac_aug": (2828.4, 802.7), "bpql": (3224.4, 607.9)},
+}
+
+QUICK = dict(envs=("point",), algos=("d2ac", "sac"), delays=("constant:1", "gamma"), seeds=2, total_steps=1200,
+             extra=["--set", "hidden=[32,32]", "--set", "episode_length=20", "--num-envs", "4",
+                    "--set", "warmup_steps=100", "--set", "log_every=200", "--eval-every", "400",
+                    "--set", "eval_episodes=4", "--set", "batch_size=32", "--set", "buffer_size=4000",
+                    "--set", "critic_lr=0.001", "--set", "policy_lr=0.001", "--set", "init_log_alpha=-2.0"])
+
+
+def run_groups(envs, algos, delays) -> list[tuple[str, str, tuple[str, ...], str]]:
+    """``(env, algo, delays, run dir name)`` per training program."""
+    groups = []
+    for env in envs:
+        for algo in algos:
+            if algo == "bpql":  # one program per rounded mean delay (its window)
+                by_d: dict[int, list[str]] = {}
+                for d in delays:
+                    by_d.setdefault(int(round(delays_lib.get(d).mean)), []).append(d)
+                for d, members in sorted(by_d.items()):
+                    groups.append((env, algo, tuple(members), f"{env}_{algo}_d{d}"))
+            else:
+                groups.append((env, algo, tuple(delays), f"{env}_{algo}"))
+    return groups
+
+
+def _summary(run_dir: str) -> dict | None:
+    path = os.path.join(run_dir, "summary.json")
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        return json.load(f)
+
+
+def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: list[str],
+                 time_limit: float | None) -> bool:
+    """Trains (or resumes) every group; returns True when all have finished."""
+    from d2ac_jax import train as train_cli
+
+    started = time.time()
+    all_done = True
+    for env, algo, delays, name in groups:
+        run_dir = os.path.join(out, name)
+        summary = _summary(run_dir)
+        if summary and summary.get("finished"):
+            continue
+        remaining = None if time_limit is None else time_limit - (time.time() - started)
+        if remaining is not None and remaining < 60:
+            all_done = False
+            continue
+        if os.path.exists(os.path.join(run_dir, "checkpoints")) and os.listdir(os.path.join(run_dir, "checkpoints")):
+            args = ["--resume", run_dir]
+        else:
+            if os.path.exists(run_dir):  # died before its first checkpoint: start it again
+                import shutil
+
+                shutil.rmtree(run_dir)
+            args = ["--env", env, "--algo", algo, "--delays", ",".join(delays), "--seeds", str(seeds),
+                    "--out", run_dir, *extra]
+            if total_steps:
+                args += ["--total-steps", str(total_steps)]
+        if remaining is not None:
+            args += ["--time-limit", str(int(remaining))]
+        print(f"== {name}: {' '.join(args)}", flush=True)
+        code = train_cli.main(args)
+        if code not in (0,):
+            print(f"{name}: exit code {code}", flush=True)
+        summary = _summary(run_dir)
+        all_done &= bool(summary and summary.get("finished"))
+    return all_done
+
+
+def final_returns(run_dir: str) -> dict[str, list[float]]:
+    """delay -> final evaluation return of each seed (the last evaluation of the run)."""
+    from d2ac_jax.run_log import read_jsonl
+
+    rows = [r for r in read_jsonl(os.path.join(run_dir, "eval.jsonl")) if r.get("return_mean") is not None]
+    if not rows:
+        return {}
+    last = max(r["env_steps"] for r in rows)
+    out: dict[str, list[float]] = {}
+    for r in rows:
+        if r["env_steps"] == last:
+            out.setdefault(r.get("delay"), []).append(r["return_mean"])
+    return out
+
+
+def mean_sem(values) -> tuple[float, float]:
+    n = len(values)
+    mean = sum(values) / n
+    sem = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1) / n) if n > 1 else 0.0
+    return mean, sem
+
+
+def collect(groups, out: str) -> dict:
+    """``results[(env, delay)][algo] = (mean, sem, n_seeds, env_steps)``."""
+    from d2ac_jax.run_log import read_jsonl
+
+    results: dict = {}
+    for env, algo, delays, name in groups:
+        run_dir = os.path.join(out, name)
+        finals = final_returns(run_dir)
+        rows = read_jsonl(os.path.join(run_dir, "eval.jsonl"))
+        steps = max((r["env_steps"] for r in rows), default=0)
+        for delay, vals in finals.items():
+            results.setdefault((env, delay), {})[algo] = (*mean_sem(vals), len(vals), steps)
+    return results
+
+
+def bold_set(cell: dict) -> set:
+    """Algorithms whose mean is within one s.e.m. of the best (the paper's bold rule)."""
+    if not cell:
+        return set()
+    best = max(cell, key=lambda a: cell[a][0])
+    floor = cell[best][0] - cell[best][1]
+    return {a for a, v in cell.items() if v[0] >= floor}
+
+
+def beats(cell: dict, a: str = "d2ac", b: str = "sac") -> bool | None:
+    """Does ``a`` beat ``b`` by more than the combined s.e.m.? None if either is missing."""
+    if a not in cell or b not in cell:
+        return None
+    (ma, sa, *_), (mb, sb, *_) = cell[a], cell[b]
+    return ma - mb > math.sqrt(sa**2 + sb**2)
+
+
+def markdown(results: dict, envs, algos, delays) -> str:
+    lines = ["| Delay | Method | " + " | ".join(f"{e} (ours)" for e in envs) + " | "
+             + " | ".join(f"{e} (paper)" for e in envs) + " |",
+             "|---|---|" + "---|" * (2 * len(envs))]
+    for delay in delays:
+        for algo in algos:
+            cells, paper = [], []
+            for env in envs:
+                cell = results.get((env, delay), {})
+                if algo in cell:
+                    m, s, n, _ = cell[algo]
+                    text = f"{m:.1f} ± {s:.1f}"
+                    cells.append(f"**{text}**" if algo in bold_set(cell) else text)
+                else:
+                    cells.append("-")
+                p = PAPER.get((env, delay), {}).get(algo)
+                paper.append(f"{p[0]:.1f} ± {p[1]:.1f}" if p else "-")
+            lines.append(f"| {DELAY_NAMES.get(delay, delay)} | {ALGO_NAMES.get(algo, algo)} | "
+                         + " | ".join(cells) + " | " + " | ".join(paper) + " |")
+    lines += ["", "| Env | Delay | D2AC beats SAC by more than the combined s.e.m.? | D2AC | SAC |",
+              "|---|---|---|---|---|"]
+    for env in envs:
+        for delay in delays:
+            cell = results.get((env, delay), {})
+            verdict = beats(cell)
+            fmt = (lambda a: f"{cell[a][0]:.1f} ± {cell[a][1]:.1f}" if a in cell else "-")
+            lines.append(f"| {env} | {delay} | {'-' if verdict is None else ('yes' if verdict else 'no')} | "
+                         f"{fmt('d2ac')} | {fmt('sac')} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curves(groups, out: str, envs, delays) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from d2ac_jax.plot import curve
+
+    paths = []
+    for env in envs:
+        for delay in delays:
+            fig, ax = plt.subplots(figsize=(6, 4))
+            drawn = False
+            for g_env, algo, g_delays, name in groups:
+                if g_env != env or delay not in g_delays:
+                    continue
+                try:
+                    steps, mean, sem, seeds = curve(os.path.join(out, name), delay=delay)
+                except ValueError:
+                    continue
+                line, = ax.plot(steps, mean, label=f"{ALGO_NAMES.get(algo, algo)} ({seeds} seeds)")
+                ax.fill_between(steps, mean - sem, mean + sem, color=line.get_color(), alpha=0.2, linewidth=0)
+                drawn = True
+            if drawn:
+                ax.set_title(f"{env}, {DELAY_NAMES.get(delay, delay)} observation delay")
+                ax.set_xlabel("environment steps")
+                ax.set_ylabel("evaluation return (mean ± s.e.m.)")
+                ax.grid(alpha=0.3)
+                ax.legend(fontsize=7)
+                fig.tight_layout()
+                path = os.path.join(out, f"curves_{env}_{delay.replace(':', '')}.png")
+                fig.savefig(path, dpi=110)
+                paths.append(path)
+            plt.close(fig)
+    return paths
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", required=True, help="directory of the run directories and RESULTS.md")
+    p.add_argument("--envs", default=",".join(ENVS))
+    p.add_argument("--algos", default=",".join(ALGOS))
+    p.add_argument("--delays", default=",".join(DELAYS))
+    p.add_argument("--seeds", type=int, default=4)
+    p.add_argument("--total-steps", type=int, help="env steps per run (default: the env config's)")
+    p.add_argument("--time-limit", type=float, help="seconds for this invocation; resumable")
+    p.add_argument("--table-only", action="store_true", help="only (re)write RESULTS.md and the plots")
+    p.add_argument("--quick", action="store_true", help="CPU smoke sizes (point env, d2ac and sac)")
+    p.add_argument("train_args", nargs=argparse.REMAINDER, help="after --: extra python -m d2ac_jax.train flags")
+    args = p.parse_args(argv)
+    extra = [a for a in args.train_args if a != "--"]
+    if args.quick:
+        envs, algos, delays = QUICK["envs"], QUICK["algos"], QUICK["delays"]
+        seeds, total, extra = QUICK["seeds"], QUICK["total_steps"], QUICK["extra"] + extra
+    else:
+        envs, algos, delays = (tuple(x.split(",")) for x in (args.envs, args.algos, args.delays))
+        seeds, total = args.seeds, args.total_steps
+    unknown = set(algos) - set(ALGOS)
+    if unknown:
+        p.error(f"unknown algorithm(s) {sorted(unknown)}; choose from {','.join(ALGOS)}")
+    for d in delays:
+        try:
+            delays_lib.get(d)
+        except ValueError as e:
+            p.error(str(e))
+    os.makedirs(args.out, exist_ok=True)
+    groups = run_groups(envs, algos, delays)
+    done = True
+    if not args.table_only:
+        done = train_groups(groups, args.out, seeds, total, extra, args.time_limit)
+    results = collect(groups, args.out)
+    with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
+        f.write("# Final evaluation return, mean ± s.e.m. over seeds\n\n")
+        f.write(f"Command: python experiments/paper_table.py {' '.join(argv if argv is not None else sys.argv[1:])}\n\n")
+        if not done:
+            f.write("**Not all runs have finished: numbers below are from the last evaluation so far.**\n\n")
+        f.write(markdown(results, envs, algos, delays))
+    plot_curves(groups, args.out, envs, delays)
+    print(f"{'all runs finished' if done else 'runs left: run again to continue'}; "
+          f"table in {os.path.join(args.out, 'RESULTS.md')}")
+    return 0 if done else 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,56 @@
+"""experiments/paper_table.py: grouping, the bold and 'beats' rules, and a resumable quick run."""
+
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "experiments"))
+import paper_table  # noqa: E402
+
+from d2ac_jax import delays  # noqa: E402
+
+
+def test_bpql_runs_grouped_by_rounded_mean_delay():
+    groups = paper_table.run_groups(["hopper"], ["d2ac", "bpql"], paper_table.DELAYS)
+    assert groups[0] == ("hopper", "d2ac", paper_table.DELAYS, "hopper_d2ac")
+    means = {d: float(np.dot(np.arange(len(delays.get(d).pmf)), delays.get(d).pmf)) for d in paper_table.DELAYS}
+    want = {}
+    for d, m in means.items():
+        want.setdefault(int(round(m)), []).append(d)
+    got = {name: ds for _, algo, ds, name in groups if algo == "bpql"}
+    assert got == {f"hopper_bpql_d{k}": tuple(v) for k, v in sorted(want.items())}
+    assert got["hopper_bpql_d5"] == ("double_gaussian", "constant:5")  # means 5.0 and 5
+
+
+def test_bold_within_one_sem_of_best_and_beats_rule():
+    cell = {"d2ac": (100.0, 10.0, 4, 0), "sac": (91.0, 3.0, 4, 0), "dsac": (89.0, 50.0, 4, 0)}
+    assert paper_table.bold_set(cell) == {"d2ac", "sac"}  # 91 >= 100 - 10 > 89
+    # 100 - 91 = 9 < sqrt(10^2 + 3^2) = 10.44: not a clear win.
+    assert paper_table.beats(cell) is False
+    cell["sac"] = (80.0, 3.0, 4, 0)
+    assert paper_table.beats(cell) is True
+    assert paper_table.beats({"d2ac": cell["d2ac"]}) is None
+    m, s = paper_table.mean_sem([1.0, 2.0, 4.0])
+    assert m == pytest.approx(7 / 3) and s == pytest.approx(np.std([1, 2, 4], ddof=1) / math.sqrt(3))
+
+
+def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
+    out = str(tmp_path / "paper")
+    # 61 s: the first program runs, the second is left for later (each needs >= 60 s of budget).
+    assert paper_table.main(["--quick", "--out", out, "--time-limit", "61"]) == 3
+    with open(os.path.join(out, "RESULTS.md")) as f:
+        assert "Not all runs have finished" in f.read()
+    assert paper_table.main(["--quick", "--out", out]) == 0
+    text = open(os.path.join(out, "RESULTS.md")).read()
+    assert "Not all runs have finished" not in text
+    finals = {name: paper_table.final_returns(os.path.join(out, name)) for name in ("point_d2ac", "point_sac")}
+    for name, per_delay in finals.items():
+        assert set(per_delay) == {"constant:1", "gamma"} and all(len(v) == 2 for v in per_delay.values())
+    m, s = paper_table.mean_sem(finals["point_d2ac"]["gamma"])
+    assert f"{m:.1f} ± {s:.1f}" in text
+    assert os.path.getsize(os.path.join(out, "curves_point_gamma.png")) > 0
+    # Finished runs are skipped: a third call trains nothing and still succeeds.
+    assert paper_table.main(["--quick", "--out", out]) == 0
