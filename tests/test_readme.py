@@ -82,3 +82,16 @@ def test_plot_command(tiny_runs, tmp_path):
     assert plot_cli.main(args) == 0
     with open(out, "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_paper_table_command_parses(tmp_path):
+    """The README's paper_table command, writing its (empty) table only: the runs take GPU-hours."""
+    sys.path.insert(0, os.path.join(ROOT, "experiments"))
+    import paper_table
+
+    (args,) = commands("python experiments/paper_table.py")
+    out = str(tmp_path / "paper")
+    args = [out if a == "results/paper" else a for a in args]
+    assert paper_table.main(args + ["--table-only"]) == 0
+    text = open(os.path.join(out, "RESULTS.md")).read()
+    assert "| Uniform | State Aug-MLP |" in text and "2827.3 ± 235.9" in text  # paper's hopper D2AC, uniform
