@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -83,23 +84,28 @@ class Sweep:
         return jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=self.sharding), shapes)
 
 
-def _run_sharding(num_runs: int) -> NamedSharding | None:
-    devices = jax.devices()
+def _run_sharding(num_runs: int, devices=None) -> NamedSharding | None:
+    devices = list(jax.devices() if devices is None else devices)
     n = math.gcd(num_runs, len(devices))
+    if n < len(devices):
+        warnings.warn(f"{num_runs} runs do not split evenly over {len(devices)} devices: using {n}; "
+                      f"choose a run count (delay settings x seeds) that is a multiple of {len(devices)}",
+                      stacklevel=3)
     if n <= 1:
         return None
     mesh = Mesh(np.asarray(devices[:n]), ("run",))
     return NamedSharding(mesh, PartitionSpec("run"))
 
 
-def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int) -> Sweep:
+def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int, devices=None) -> Sweep:
     """jit + vmap of init, ``run(·, chunk_iterations)``, evaluation and the finiteness check.
 
     Runs (every delay setting of ``trainer.delay_table`` x ``num_seeds``) are
-    sharded over ``gcd(runs, device count)`` devices.
+    sharded over ``gcd(runs, len(devices))`` of ``devices`` (default: all),
+    with a warning when that leaves devices idle.
     """
     num_runs = len(trainer.delay_table) * num_seeds
-    sharding = _run_sharding(num_runs)
+    sharding = _run_sharding(num_runs, devices)
     shard = {} if sharding is None else {"out_shardings": sharding}
     delay_index = jnp.asarray(np.repeat(np.arange(len(trainer.delay_table)), num_seeds), jnp.int32)
     init = jax.jit(lambda keys: jax.vmap(trainer.init)(keys, delay_index), **shard)
