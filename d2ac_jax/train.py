@@ -228,12 +228,12 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         state, meta = ckpt.restore(sweep.abstract_state(keys))
         write_config()  # only now: a refused resume leaves the run's config as it was
         progress_meta.update(meta["progress"])
-        console.print(f"resumed from env step {step} ({ckpt.directory}/{step})")
+        console.print(f"resumed from env step {step} ({ckpt.directory}/{step}) in {time.time() - t0:.1f} s")
     else:
         state = sweep.init(keys)
         jax.block_until_ready(state)
-    console.print(f"initialised and warmed up ({sched.warmup_env_steps} random env steps per seed) "
-                  f"in {time.time() - t0:.1f} s")
+        console.print(f"initialised and warmed up ({sched.warmup_env_steps} random env steps per seed) "
+                      f"in {time.time() - t0:.1f} s")
     iterations = progress_meta["iterations"]
     log = RunLog(out_dir, cfg.num_seeds, tensorboard=tensorboard,
                  purge_step=sched.env_steps(iterations) + 1 if resume else None,
