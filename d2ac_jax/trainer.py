@@ -175,7 +175,8 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
             return env_step(s, action)[0], None
 
         state, _ = jax.lax.scan(warm, state, jax.random.split(warm_key, warmup_iterations))
-        # Warm-up episodes are not the policy's: start the statistics afresh.
+        # Episodes running at the end of the warm-up go on under the policy, so the
+        # first reported training returns mix random and policy actions.
         return state
 
     policy_delay = config.policy_delay
