@@ -213,9 +213,10 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     runs = sweep.num_runs
     device = jax.devices()[0]
     obs_delays = ", ".join(cfg.delay_sweep) if cfg.delay_sweep else cfg.obs_delay
+    runs_text = (f"{len(cfg.delay_settings)} delay settings x {cfg.num_seeds} seed(s) = {runs} runs"
+                 if cfg.delay_sweep else f"{cfg.num_seeds} seed(s)")
     console.print(f"[bold]d2ac-jax[/] {cfg.algo} on {cfg.env}, obs delay {obs_delays}, action delay "
-                  f"{cfg.action_delay}; {runs} run(s) ({len(cfg.delay_settings)} delay setting(s) x "
-                  f"{cfg.num_seeds} seed(s)) x {cfg.num_envs} envs on {sweep.devices} "
+                  f"{cfg.action_delay}; {runs_text} x {cfg.num_envs} envs on {sweep.devices} "
                   f"{device.platform} device(s) ({device.device_kind}), jax {jax.__version__}")
     if runs > 1 and cfg.updates_per_step % cfg.policy_delay:
         console.print(f"note: updates_per_step={cfg.updates_per_step} is not a multiple of policy_delay="
