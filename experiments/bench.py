@@ -213,9 +213,19 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--gpu", action="store_true", help="GPU sizes (default: CPU-small)")
     p.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated subset of {','.join(SECTIONS)}")
+    p.add_argument("--e2e", metavar="ENVSxUPDATES,...", help="e2e settings, e.g. 160x8,4096x204 (to split runs)")
+    p.add_argument("--seed-counts", metavar="N,N,...", help="seed counts of the seeds section, e.g. 1,4")
     p.add_argument("--json", help="write all measurements as JSON")
     args = p.parse_args(argv)
-    s = SIZES["gpu" if args.gpu else "cpu"]
+    s = dict(SIZES["gpu" if args.gpu else "cpu"])
+    try:
+        if args.e2e:
+            s["e2e"] = [tuple(int(x) for x in item.split("x")) for item in args.e2e.split(",")]
+            s["brax_timesteps"] = {n: s["brax_timesteps"].get(n, max(20 * n * u, 150_000)) for n, u in s["e2e"]}
+        if args.seed_counts:
+            s["seeds"] = [int(x) for x in args.seed_counts.split(",")]
+    except ValueError:
+        p.error("--e2e takes ENVSxUPDATES items (e.g. 160x8) and --seed-counts integers")
     names = [x.strip() for x in args.only.split(",") if x.strip()]
     unknown = set(names) - set(SECTIONS)
     if unknown:
