@@ -180,12 +180,7 @@ class TrainConfig(LearnerConfig):
         if len(set(self.delay_sweep)) != len(self.delay_sweep):
             raise ConfigError(f"delay_sweep: repeated entries in {list(self.delay_sweep)}")
         if self.delay_sweep:
-            windows = set()
-            for spec in self.delay_sweep:  # each setting must fit the buffer; BPQL needs one window
-                windows.add(self.replace(obs_delay=spec, delay_sweep=()).window)
-            if ALGORITHMS[self.algo].aligned_critic and len(windows) > 1:
-                raise ConfigError(f"delay_sweep: {self.algo} looks round(mean delay) steps ahead, which differs "
-                                  f"between {list(self.delay_sweep)}; sweep delays with the same rounded mean")
+            self.check_settings(self.delay_settings, key="delay_sweep")
         _positive(self, "episode_length", "num_envs", "updates_per_step", "total_steps", "buffer_size",
                   "batch_size", "num_seeds", "eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints",
                   "log_every")
@@ -218,9 +213,29 @@ class TrainConfig(LearnerConfig):
         """Observation + action delay pmf (Proposition 1)."""
         return delays_lib.joint(delays_lib.get(self.obs_delay), delays_lib.get(self.action_delay))
 
+    def setting(self, obs_delay: str, action_delay: str) -> "TrainConfig":
+        """This config for one delay setting alone (no sweep)."""
+        return self.replace(obs_delay=obs_delay, action_delay=action_delay, delay_sweep=())
+
+    def check_settings(self, settings: list[tuple[str, str]], key: str = "delays") -> list["TrainConfig"]:
+        """One validated config per setting; BPQL's settings must share their window."""
+        if not settings:
+            raise ConfigError(f"{key}: a delay sweep needs at least one (obs_delay, action_delay) pair")
+        configs = [self.setting(o, a) for o, a in settings]
+        if ALGORITHMS[self.algo].aligned_critic and len({c.window for c in configs}) > 1:
+            raise ConfigError(f"{key}: {self.algo} looks round(mean delay) steps ahead, which differs between "
+                              f"{[f'{c.obs_delay}+{c.action_delay}' for c in configs]}; sweep delays with the "
+                              "same rounded mean")
+        return configs
+
     @property
     def window(self) -> int:
-        """Transitions per sample: max total delay + 1 for SDR, d + 1 for BPQL's aligned critic, else 1."""
+        """Transitions per sample: max total delay + 1 for SDR, d + 1 for BPQL's aligned critic, else 1.
+
+        For a delay sweep, the largest over its settings.
+        """
+        if self.delay_sweep:
+            return max(self.setting(o, a).window for o, a in self.delay_settings)
         spec = ALGORITHMS[self.algo]
         if spec.sdr:
             return self.total_delay.max_delay + 1
@@ -235,14 +250,13 @@ class TrainConfig(LearnerConfig):
             return self.total_delay.pmf
         return [1.0] + [0.0] * (self.window - 1)
 
-    @property
-    def env_steps_per_iteration(self) -> int:
-        return self.num_envs
+    def warmup_iterations_for(self, window: int) -> int:
+        """Vector steps of random actions before learning: the warm-up, and at least one window."""
+        return max(math.ceil(self.warmup_steps / self.num_envs), window)
 
     @property
     def warmup_iterations(self) -> int:
-        """Vector steps of random actions before learning (at least one window)."""
-        return max(math.ceil(self.warmup_steps / self.num_envs), self.window)
+        return self.warmup_iterations_for(self.window)
 
     @property
     def buffer_rows(self) -> int:

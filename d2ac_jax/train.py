@@ -207,7 +207,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
 
     if not resume:
         write_config()
-    trainer = make_train(cfg, delays=cfg.delay_settings if cfg.delay_sweep else None)
+    trainer = make_train(cfg)
     sweep = make_sweep(trainer, cfg.num_seeds, sched.chunk_iterations)
     keys = sweep.run_keys(cfg.seed)
     runs = sweep.num_runs
@@ -400,7 +400,10 @@ def dry_run(cfg, out_dir: str) -> int:
     sched = Schedule.of(cfg)
     print(yaml.safe_dump(cfg.to_dict(), sort_keys=False), end="")
     print(f"# run directory: {out_dir}")
-    print(f"# SDR window: {cfg.window} transitions; target pmf: {[round(float(p), 5) for p in cfg.target_pmf]}")
+    for obs_delay, action_delay in cfg.delay_settings:
+        pmf = [round(float(p), 5) for p in cfg.setting(obs_delay, action_delay).target_pmf]
+        print(f"# {obs_delay}+{action_delay}: target pmf {pmf}")
+    print(f"# SDR window: {cfg.window} transitions")
     print(f"# warm-up: {sched.warmup_env_steps} env steps per seed; then {sched.total_iterations} iterations of "
           f"{cfg.num_envs} env steps and {cfg.updates_per_step} updates = "
           f"{sched.env_steps(sched.total_iterations):,} env steps, "

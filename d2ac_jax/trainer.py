@@ -17,7 +17,6 @@ updates on sampled windows. Both are pure and vmap over seeds::
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Callable
 
 import jax
@@ -27,7 +26,7 @@ from flax import struct
 from d2ac_jax import buffer as buffer_lib
 from d2ac_jax.agents.actor_critic import ACTOR_METRICS, Agent, AgentState, make_agent
 from d2ac_jax import delays as delays_lib
-from d2ac_jax.config import ALGORITHMS, ConfigError, TrainConfig
+from d2ac_jax.config import TrainConfig
 from d2ac_jax.envs import TrainingEnv, make_env
 from d2ac_jax.envs.training import AutoResetState
 
@@ -89,43 +88,28 @@ def transition_row(env_state: AutoResetState, action: jax.Array, next_state: Aut
     return row
 
 
-def _delay_settings(config: TrainConfig, delays) -> list[TrainConfig]:
-    """One validated config per (obs_delay, action_delay) setting of a delay sweep."""
-    if delays is None:
-        return [config]
-    settings = [config.replace(obs_delay=o, action_delay=a) for o, a in delays]
-    if not settings:
-        raise ValueError("a delay sweep needs at least one (obs_delay, action_delay) pair")
-    spec = ALGORITHMS[config.algo]
-    if spec.aligned_critic and len({c.window for c in settings}) > 1:
-        raise ConfigError(f"delays: {config.algo} looks round(mean delay) steps ahead, which differs between "
-                         f"{[f'{c.obs_delay}+{c.action_delay}' for c in settings]}: run them separately")
-    return settings
-
-
 def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None) -> Trainer:
     """Builds the compiled-program pieces of one run (one seed; vmap for more).
 
     ``delays``: optional list of ``(obs_delay, action_delay)`` spec pairs run
-    by the same program (a delay sweep): the env's rings, the SDR window and
-    the action history are sized for the largest, each pmf is zero-padded, and
-    ``init(key, delay_index)`` picks row ``delay_index`` of ``trainer.delay_table``.
-    Without it the program runs ``config``'s own delays (``delay_index`` 0).
+    by the same program (a delay sweep; default ``config.delay_settings``):
+    the env's rings, the SDR window and the action history are sized for the
+    largest, each pmf is zero-padded, and ``init(key, delay_index)`` picks row
+    ``delay_index`` of ``trainer.delay_table``.
     """
-    settings = _delay_settings(config, delays)
+    settings = config.check_settings(list(delays) if delays is not None else config.delay_settings)
     max_obs = max(delays_lib.get(c.obs_delay).max_delay for c in settings)
     max_act = max(delays_lib.get(c.action_delay).max_delay for c in settings)
     env = env or make_env(config.env, obs_delay=config.obs_delay, action_delay=config.action_delay,
                           episode_length=config.episode_length, backend=config.backend,
                           num_envs=config.num_envs, max_obs_delay=max_obs, max_action_delay=max_act)
     window = max(c.window for c in settings)
-    agent_config = config.agent(env.observation_size, env.action_size)
-    if delays is not None:  # inputs and history sized for the largest setting
-        per_setting = [c.agent(env.observation_size, env.action_size) for c in settings]
-        agent_config = dataclasses.replace(
-            agent_config, history_size=max(a.history_size for a in per_setting),
-            actor_history=max(a.actor_history for a in per_setting),
-            critic_history=max(a.critic_history for a in per_setting))
+    # Inputs and history sized for the largest setting (the only one, without a sweep).
+    per_setting = [c.agent(env.observation_size, env.action_size) for c in settings]
+    agent_config = dataclasses.replace(
+        per_setting[0], history_size=max(a.history_size for a in per_setting),
+        actor_history=max(a.actor_history for a in per_setting),
+        critic_history=max(a.critic_history for a in per_setting))
     agent = make_agent(agent_config)
     augmented = agent_config.history_size > 0
     if augmented and agent_config.history_size != env.env.history_length:
@@ -139,7 +123,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         target_pmf=jnp.stack([jnp.pad(jnp.asarray(c.target_pmf, jnp.float32), (0, window - c.window))
                               for c in settings]))
     n = config.num_envs
-    warmup_iterations = max(math.ceil(config.warmup_steps / n), window)  # = config.warmup_iterations alone
+    warmup_iterations = config.warmup_iterations_for(window)
 
     def env_step(state: TrainState, action: jax.Array) -> tuple[TrainState, dict]:
         next_env = env.step(state.env, action)

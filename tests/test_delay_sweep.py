@@ -154,3 +154,14 @@ def test_cli_delay_sweep_bad_input(args, match, tmp_path, capsys):
 
     assert train_cli.main(TINY + args + ["--out", str(tmp_path / "r")]) == 2
     assert match in capsys.readouterr().err
+
+
+def test_sweep_window_sizes_warmup_and_schedule_alike():
+    """The config, the compiled warm-up and the CLI's step counter agree on a sweep's window."""
+    from d2ac_jax.train import Schedule
+
+    cfg = TrainConfig(env="counter", algo="d2ac", delay_sweep=("none", "uniform"), episode_length=12, num_envs=2,
+                      hidden=(8,), batch_size=4, buffer_size=100, warmup_steps=4)
+    assert cfg.window == len(delays.get("uniform").pmf) == 14  # the sweep's largest, not obs_delay's (1)
+    state = jax.jit(make_train(cfg).init)(jax.random.PRNGKey(0))
+    assert int(state.env_steps) == Schedule.of(cfg).warmup_env_steps == 14 * 2
