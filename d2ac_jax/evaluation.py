@@ -15,16 +15,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from d2ac_jax.envs import DelayedEnv
-
 __all__ = ["make_evaluate", "mean_and_sem"]
 
 
 def make_evaluate(trainer, episodes: int | None = None, delayed: bool = True) -> Callable:
     """Evaluation of ``trainer``'s agent; ``delayed=False`` removes both delays."""
+    from d2ac_jax.envs import DelayedEnv  # here, so mean_and_sem (for plots) needs no physics import
+
     config = trainer.config
     episodes = episodes or config.eval_episodes
-    train_env: DelayedEnv = trainer.env.env
+    train_env = trainer.env.env
     # Undelayed, an augmented policy still gets its last M actions (now all applied).
     env = train_env if delayed else DelayedEnv(train_env.env, history_length=train_env.history_length)
     horizon = config.episode_length + env.max_obs_delay + env.max_action_delay + 1

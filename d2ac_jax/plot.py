@@ -15,6 +15,7 @@ from collections import defaultdict
 
 import numpy as np
 
+from d2ac_jax.evaluation import mean_and_sem
 from d2ac_jax.run_log import read_jsonl
 
 __all__ = ["curve", "delays_in", "plot_runs", "main"]
@@ -42,10 +43,8 @@ def curve(run_dir: str, metric: str = "return_mean", stream: str = "eval", delay
         raise ValueError(f"{run_dir}: no {metric!r} values in {stream}.jsonl; "
                          f"columns there: {', '.join(sorted(rows[0]))}")
     steps = np.array(sorted(by_step))
-    vals = [np.asarray(by_step[s], dtype=np.float64) for s in steps]
-    mean = np.array([v.mean() for v in vals])
-    sem = np.array([v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0 for v in vals])
-    return steps, mean, sem, max(v.size for v in vals)
+    mean, sem = np.array([mean_and_sem(by_step[s]) for s in steps]).T
+    return steps, mean, sem, max(len(by_step[s]) for s in steps)
 
 
 def _label(run_dir: str, sweep_delay: str | None = None) -> str:

@@ -33,6 +33,11 @@ def seed_keys(seed: int, num_seeds: int) -> jax.Array:
     return jax.vmap(lambda i: jax.random.fold_in(jax.random.PRNGKey(seed), i))(jnp.arange(num_seeds))
 
 
+def run_delay_index(num_settings: int, num_seeds: int) -> np.ndarray:
+    """[R] delay setting of each run: run r is seed ``r % num_seeds`` of setting ``r // num_seeds``."""
+    return np.repeat(np.arange(num_settings), num_seeds)
+
+
 def all_finite(tree) -> jax.Array:
     """Per-seed flag ``[num_seeds]``: every float leaf of the seed is finite."""
     flags = [jnp.all(jnp.isfinite(x.reshape(x.shape[0], -1)), axis=1)
@@ -66,7 +71,7 @@ class Sweep:
     @property
     def delay_index(self) -> np.ndarray:
         """[R] delay-table row of each run."""
-        return np.repeat(np.arange(len(self.trainer.delay_table)), self.num_seeds)
+        return run_delay_index(len(self.trainer.delay_table), self.num_seeds)
 
     @property
     def devices(self) -> int:
@@ -107,7 +112,7 @@ def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int, devices=
     num_runs = len(trainer.delay_table) * num_seeds
     sharding = _run_sharding(num_runs, devices)
     shard = {} if sharding is None else {"out_shardings": sharding}
-    delay_index = jnp.asarray(np.repeat(np.arange(len(trainer.delay_table)), num_seeds), jnp.int32)
+    delay_index = jnp.asarray(run_delay_index(len(trainer.delay_table), num_seeds), jnp.int32)
     init = jax.jit(lambda keys: jax.vmap(trainer.init)(keys, delay_index), **shard)
     if num_runs == 1:
         # Same [1, ...] layout, unbatched program inside: a vmap would turn the

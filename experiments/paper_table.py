@@ -33,6 +33,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
 from d2ac_jax import delays as delays_lib  # noqa: E402
+from d2ac_jax.evaluation import mean_and_sem as mean_sem  # noqa: E402
 
 ALGOS = ("d2ac", "dsac", "sac", "sac_sdr", "sac_aug", "bpql")
 DELAYS = ("gamma", "uniform", "double_gaussian", "constant:5")
@@ -140,13 +141,6 @@ def final_returns(run_dir: str) -> dict[str, list[float]]:
         if r["env_steps"] == last:
             out.setdefault(r.get("delay"), []).append(r["return_mean"])
     return out
-
-
-def mean_sem(values) -> tuple[float, float]:
-    n = len(values)
-    mean = sum(values) / n
-    sem = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1) / n) if n > 1 else 0.0
-    return mean, sem
 
 
 def collect(groups, out: str) -> dict:
