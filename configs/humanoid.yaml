@@ -1,7 +1,9 @@
 # humanoid: the official D2AC hyperparameters (shared/paper/official-implementation.md).
 # 1e6 updates at 20 env steps per update (2e7 env steps), as the official
-# 1e6 iterations x sample_batch_size 20; here spread over 2560 parallel envs
-# with 128 updates per vector step so one GPU runs it in minutes. On a CPU,
+# 1e6 iterations x sample_batch_size 20; here spread over 4096 parallel envs
+# with 204 updates per vector step (20.08 env steps per update) so one GPU runs
+# it in minutes: a vector step costs about the same at 2560 and 4096 envs
+# (docs/BENCHMARKS.md, paper-scale run). On a CPU,
 # lower num_envs/updates_per_step together (e.g. --num-envs 20 --set updates_per_step=1).
 env: humanoid
 algo: d2ac
@@ -9,8 +11,8 @@ obs_delay: none
 action_delay: none
 episode_length: 1000
 backend: mjx
-num_envs: 2560
-updates_per_step: 128
+num_envs: 4096
+updates_per_step: 204
 total_steps: 20000000
 buffer_size: 1000000
 batch_size: 256
@@ -30,4 +32,4 @@ target_noise_clip: 3.0
 eval_every: 500000
 eval_episodes: 10
 checkpoint_every: 2000000
-log_every: 256000
+log_every: 409600

@@ -24,7 +24,8 @@ import orbax.checkpoint as ocp
 
 __all__ = ["CheckpointError", "Checkpointer", "state_signature"]
 
-FORMAT_VERSION = 1
+# 2: the signature hashes key paths (version 1 hashed the treedef's repr, which holds object addresses)
+FORMAT_VERSION = 2
 CHECKSUM_FILE = "d2ac_checksums.json"
 _ITEMS = ("state", "meta")
 
@@ -34,9 +35,13 @@ class CheckpointError(RuntimeError):
 
 
 def state_signature(state: Any) -> str:
-    """A hash of the state's tree structure, shapes and dtypes."""
-    leaves, treedef = jax.tree.flatten(state)
-    desc = str(treedef) + "|" + ";".join(f"{x.shape}:{x.dtype}" for x in leaves)
+    """A hash of the state's leaf paths, shapes and dtypes, the same in every process.
+
+    Not ``str(treedef)``: MJX's data classes keep wrapped NumPy arrays as
+    static fields, whose reprs hold memory addresses that change per process.
+    """
+    leaves, _ = jax.tree_util.tree_flatten_with_path(state)
+    desc = ";".join(f"{jax.tree_util.keystr(path)}:{x.shape}:{x.dtype}" for path, x in leaves)
     return hashlib.sha256(desc.encode()).hexdigest()[:16]
 
 

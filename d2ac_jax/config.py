@@ -145,6 +145,8 @@ class TrainConfig(LearnerConfig):
     backend: str = "mjx"
     num_envs: int = 20
     updates_per_step: int = 1  # gradient updates per vector step (num_envs env steps)
+    # lax.scan unroll factor of the update loop: a speed knob only, the updates are the same
+    update_unroll: int = 1
     total_steps: int = 20_000_000
     buffer_size: int = 1_000_000
     batch_size: int = 256
@@ -182,7 +184,7 @@ class TrainConfig(LearnerConfig):
         if self.delay_sweep:
             self.check_settings(self.delay_settings, key="delay_sweep")
         _positive(self, "episode_length", "num_envs", "updates_per_step", "total_steps", "buffer_size",
-                  "batch_size", "num_seeds", "eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints",
+                  "batch_size", "update_unroll", "num_seeds", "eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints",
                   "log_every")
         _non_negative(self, "warmup_steps", "seed")
         rows = self.buffer_size // self.num_envs

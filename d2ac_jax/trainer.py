@@ -184,7 +184,8 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
                 sample_key, step_key = jax.random.split(k)
                 return agent.update(s, sample(sample_key), step_key)
 
-            return jax.lax.scan(one, agent_state, jax.random.split(key, config.updates_per_step))
+            return jax.lax.scan(one, agent_state, jax.random.split(key, config.updates_per_step),
+                                unroll=config.update_unroll)
 
         def group(s, k):
             keys = jax.random.split(k, 2 * policy_delay + 1)
@@ -197,7 +198,8 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
             summed = jax.tree.map(lambda *x: sum(x), *critic_metrics)
             return s, {**summed, **actor_metrics, "actor_updates": jnp.ones((), jnp.float32)}
 
-        return jax.lax.scan(group, agent_state, jax.random.split(key, config.updates_per_step // policy_delay))
+        return jax.lax.scan(group, agent_state, jax.random.split(key, config.updates_per_step // policy_delay),
+                            unroll=config.update_unroll)
 
     def iteration(state: TrainState, _):
         key, act_key, update_key = jax.random.split(state.key, 3)

@@ -43,11 +43,11 @@ from d2ac_jax.trainer import make_train  # noqa: E402
 SIZES = {
     "cpu": dict(env_sizes=[16], env_steps=20, updates=20, e2e=[(16, 2)], e2e_iters=20, seeds=[1, 2],
                 seed_envs=8, seed_updates=2, seed_iters=10, hidden=(64, 64), paper_updates=100,
-                paper_envs=16, paper_upd=2, buffer=100_000, brax_timesteps={16: 16_000}),
+                paper=[(16, 2)], paper_seeds=[1], buffer=100_000, brax_timesteps={16: 16_000}, unroll=1),
     "gpu": dict(env_sizes=[128, 1024, 4096], env_steps=200, updates=1000, e2e=[(160, 8), (4096, 204)],
                 e2e_iters=None, seeds=[1, 4, 16, 64], seed_envs=128, seed_updates=8, seed_iters=100,
-                hidden=(256, 256, 256), paper_updates=100_000, paper_envs=2560, paper_upd=128,
-                buffer=1_000_000, brax_timesteps={160: 150_000, 4096: 2_500_000}),
+                hidden=(256, 256, 256), paper_updates=100_000, paper=[(4096, 204)], paper_seeds=[1, 8],
+                buffer=1_000_000, brax_timesteps={160: 150_000, 4096: 2_500_000}, unroll=1),
 }
 
 
@@ -91,10 +91,10 @@ def section_update(s, out):
 
 def ours_throughput(algo, delay, num_envs, upd, s, iters=None, seeds=1):
     """(env steps/s per seed, updates/s per seed, start-up s, seconds per iteration)."""
-    iters = iters or max(10, int(8e5 // num_envs))
+    iters = iters or max(10, 20_000 // upd)  # about 2e4 updates per timed chunk
     cfg = TrainConfig(env="hopper", algo=algo, obs_delay=delay, num_envs=num_envs, updates_per_step=upd,
                       buffer_size=s["buffer"], batch_size=256, warmup_steps=10_000, hidden=s["hidden"],
-                      num_seeds=seeds)
+                      num_seeds=seeds, update_unroll=s["unroll"])
     t0 = time.perf_counter()
     sweep = make_sweep(make_train(cfg), seeds, iters)
     state = sweep.init(seed_keys(0, seeds))
@@ -137,22 +137,35 @@ def brax_throughput(num_envs, upd, s):
 
 
 def section_e2e(s, out):
+    """Ours first, brax last; each result is printed as soon as it is measured (a cut run keeps them)."""
     rows = []
     for n, upd in s["e2e"]:
         results = {}
-        try:
-            results["brax sac"] = brax_throughput(n, upd, s)
-        except Exception as e:  # brax is external: report, do not hide the rest
-            print(f"brax SAC failed at {n} envs: {type(e).__name__}: {e}", flush=True)
-        results["ours sac"] = ours_throughput("sac", "none", n, upd, s, s["e2e_iters"])[:3]
-        results["ours d2ac (uniform)"] = ours_throughput("d2ac", "uniform", n, upd, s, s["e2e_iters"])[:3]
+        measure = {"ours sac": lambda: ours_throughput("sac", "none", n, upd, s, s["e2e_iters"])[:3],
+                   "ours d2ac (uniform)": lambda: ours_throughput("d2ac", "uniform", n, upd, s, s["e2e_iters"])[:3],
+                   "brax sac": lambda: brax_throughput(n, upd, s)}
+        for who, fn in measure.items():
+            t0 = time.perf_counter()
+            try:
+                results[who] = fn()
+            except Exception as e:  # brax is external: report, do not hide the rest
+                if who != "brax sac":
+                    raise
+                print(f"brax SAC failed at {n} envs: {type(e).__name__}: {e}", flush=True)
+                continue
+            sps, ups, start = results[who]
+            print(f"  e2e {n} x {upd} {who}: {sps:,.0f} env steps/s, {ups:,.0f} updates/s, start-up {start:.0f} s "
+                  f"({time.perf_counter() - t0:.0f} s to measure)", flush=True)
+            out.append({"section": "e2e", "num_envs": n, "updates_per_step": upd, "who": who,
+                        "env_steps_per_s": sps, "updates_per_s": ups, "startup_s": start})
         base = results.get("brax sac", (None,))[0]
         sac = results["ours sac"][0]
-        for name, (sps, ups, start) in results.items():
+        for name in ("brax sac", "ours sac", "ours d2ac (uniform)"):
+            if name not in results:
+                continue
+            sps, ups, start = results[name]
             rows.append([f"{n} x {upd}", name, f"{sps:,.0f}", f"{ups:,.0f}", f"{start:.0f}",
                          f"{sps / base:.2f}x" if base else "-", f"{sps / sac:.2f}x"])
-            out.append({"section": "e2e", "num_envs": n, "updates_per_step": upd, "who": name,
-                        "env_steps_per_s": sps, "updates_per_s": ups, "startup_s": start})
     table("c. end-to-end training throughput, hopper (steady state; start-up = init + compile + first chunk)",
           ["envs x updates/step", "trainer", "env steps/s", "updates/s", "start-up s", "vs brax sac",
            "vs our sac"], rows)
@@ -174,8 +187,9 @@ def section_seeds(s, out):
 
 
 def section_memory(s, out):
-    cfg = TrainConfig(env="hopper", algo="d2ac", obs_delay="uniform", num_envs=s["paper_envs"],
-                      updates_per_step=s["paper_upd"], buffer_size=1_000_000, hidden=s["hidden"])
+    num_envs, upd = s["paper"][0]
+    cfg = TrainConfig(env="hopper", algo="d2ac", obs_delay="uniform", num_envs=num_envs,
+                      updates_per_step=upd, buffer_size=1_000_000, hidden=s["hidden"])
     shapes = jax.eval_shape(make_train(cfg).init, jax.random.PRNGKey(0))
     total = sum(np.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(shapes))
     buf = sum(np.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(shapes.buffer))
@@ -184,25 +198,35 @@ def section_memory(s, out):
     rows = [["training state per seed", f"{total / 2**20:,.0f} MiB"], ["of which replay buffer", f"{buf / 2**20:,.0f} MiB"],
             ["process peak so far (all sections)", f"{peak / 2**20:,.0f} MiB" if peak else "n/a"]]
     out.append({"section": "memory", "state_bytes_per_seed": int(total), "buffer_bytes": int(buf), "peak": peak})
-    table(f"e. device memory, d2ac hopper, 1e6-transition buffer, {s['paper_envs']} envs", ["what", "bytes"], rows)
+    table(f"e. device memory, d2ac hopper, 1e6-transition buffer, {num_envs} envs", ["what", "bytes"], rows)
 
 
 def section_paper(s, out):
-    upd = s["paper_upd"]
-    iters = max(1, s["paper_updates"] // upd)
-    t0 = time.perf_counter()
-    sps, ups, startup, dt = ours_throughput("d2ac", "uniform", s["paper_envs"], upd, s, iters)
-    measured = time.perf_counter() - t0
-    total_iters = 1_000_000 / upd
-    # ours_throughput's start-up includes one untimed chunk of `iters` iterations.
-    extrapolated = (startup - iters * dt) + total_iters * dt
-    rows = [[f"{s['paper_envs']} x {upd}", f"{iters * upd:,}", f"{measured:.0f}", f"{startup:.0f}",
-             f"{ups:,.0f}", f"{extrapolated / 60:.1f} min"]]
-    out.append({"section": "paper", "updates_measured": iters * upd, "seconds_per_iteration": dt,
-                "startup_s": startup, "extrapolated_1e6_s": extrapolated})
-    table("f. paper-scale run (1e6 updates, 20 env steps per update), d2ac uniform, 1 seed",
-          ["envs x updates/step", "updates measured (twice: compile+chunk, timed chunk)", "measured wall s",
-           "start-up s", "updates/s", "1e6 updates, extrapolated"], rows)
+    """Per layout and seed count: ``paper_updates`` updates (per seed) measured, 1e6 extrapolated.
+
+    With several seeds the chunk is shortened to ``paper_updates / seeds``
+    updates per seed so that every row costs about the same device time.
+    """
+    rows = []
+    for num_envs, upd in s["paper"]:
+        for seeds in s["paper_seeds"]:
+            iters = max(1, s["paper_updates"] // upd // seeds)
+            t0 = time.perf_counter()
+            sps, ups, startup, dt = ours_throughput("d2ac", "uniform", num_envs, upd, s, iters, seeds=seeds)
+            measured = time.perf_counter() - t0
+            total_iters = 1_000_000 / upd
+            # ours_throughput's start-up includes one untimed chunk of `iters` iterations.
+            extrapolated = (startup - iters * dt) + total_iters * dt
+            rows.append([f"{num_envs} x {upd}", str(seeds), f"{iters * upd:,}", f"{measured:.0f}",
+                         f"{startup - iters * dt:.0f}", f"{dt * 1e3:.1f}", f"{ups:,.0f}",
+                         f"{extrapolated / 60:.1f} min"])
+            out.append({"section": "paper", "num_envs": num_envs, "updates_per_step": upd, "seeds": seeds,
+                        "updates_measured": iters * upd, "seconds_per_iteration": dt,
+                        "startup_s": startup - iters * dt, "extrapolated_1e6_s": extrapolated})
+    table("f. paper-scale run (1e6 updates per seed, 20 env steps per update), d2ac uniform",
+          ["envs x updates/step (per seed)", "seeds", "updates per seed measured (twice: compile+chunk, timed)",
+           "measured wall s", "start-up s (init, warm-up, compile)", "ms per iteration", "updates/s per seed",
+           "1e6 updates, extrapolated"], rows)
 
 
 SECTIONS = {"env": section_env, "update": section_update, "e2e": section_e2e, "seeds": section_seeds,
@@ -215,6 +239,9 @@ def main(argv=None):
     p.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated subset of {','.join(SECTIONS)}")
     p.add_argument("--e2e", metavar="ENVSxUPDATES,...", help="e2e settings, e.g. 160x8,4096x204 (to split runs)")
     p.add_argument("--seed-counts", metavar="N,N,...", help="seed counts of the seeds section, e.g. 1,4")
+    p.add_argument("--paper", metavar="ENVSxUPDATES,...", help="paper-section layouts, e.g. 2560x128,4096x204")
+    p.add_argument("--paper-seeds", metavar="N,N,...", help="seed counts of the paper section (gpu: 1,8)")
+    p.add_argument("--unroll", type=int, help="lax.scan unroll of the update loop in training (default 1)")
     p.add_argument("--json", help="write all measurements as JSON")
     args = p.parse_args(argv)
     s = dict(SIZES["gpu" if args.gpu else "cpu"])
@@ -224,13 +251,22 @@ def main(argv=None):
             s["brax_timesteps"] = {n: s["brax_timesteps"].get(n, max(20 * n * u, 150_000)) for n, u in s["e2e"]}
         if args.seed_counts:
             s["seeds"] = [int(x) for x in args.seed_counts.split(",")]
+        if args.paper:
+            s["paper"] = [tuple(int(x) for x in item.split("x")) for item in args.paper.split(",")]
+        if args.paper_seeds:
+            s["paper_seeds"] = [int(x) for x in args.paper_seeds.split(",")]
     except ValueError:
-        p.error("--e2e takes ENVSxUPDATES items (e.g. 160x8) and --seed-counts integers")
+        p.error("--e2e and --paper take ENVSxUPDATES items (e.g. 160x8); --seed-counts and --paper-seeds integers")
+    if args.unroll is not None:
+        if args.unroll < 1:
+            p.error("--unroll must be >= 1")
+        s["unroll"] = args.unroll
     names = [x.strip() for x in args.only.split(",") if x.strip()]
     unknown = set(names) - set(SECTIONS)
     if unknown:
         p.error(f"unknown section(s) {sorted(unknown)}; choose from {','.join(SECTIONS)}")
-    print(f"# d2ac-jax benchmark ({'GPU' if args.gpu else 'CPU'} sizes): {meta()}")
+    print(f"# d2ac-jax benchmark ({'GPU' if args.gpu else 'CPU'} sizes): {meta()}, "
+          f"update scan unroll {s['unroll']}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
     print(f"command: python experiments/bench.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     out = []
     for name in names:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 
 import jax
@@ -32,8 +33,13 @@ def synthetic_batch(key, batch: int, window: int, obs: int, act: int) -> dict:
     }
 
 
-def time_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3, repeats=3):
-    """(seconds per update for all seeds together, compile seconds, window)."""
+def time_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3, repeats=3,
+                 unroll: int = 1):
+    """(seconds per update for all seeds together, compile seconds, window).
+
+    ``unroll``: ``lax.scan`` unroll factor of the update loop (fewer loop
+    iterations, each with ``unroll`` updates, for XLA to schedule together).
+    """
     cfg = TrainConfig(algo=algo, obs_delay=delay, hidden=tuple(hidden), batch_size=batch)
     agent = make_agent(cfg.agent(obs, act))
     window = cfg.window
@@ -43,7 +49,7 @@ def time_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, 
     def run(state, key):
         def body(s, k):
             return agent.update(s, data, k)[0], None
-        return jax.lax.scan(body, state, jax.random.split(key, n))[0]
+        return jax.lax.scan(body, state, jax.random.split(key, n), unroll=unroll)[0]
 
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
     states = jax.vmap(lambda k: agent.init(k, pmf))(keys)
@@ -70,21 +76,25 @@ def main():
     p.add_argument("--seeds", default="1,8")
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--hidden", default="256,256,256")
+    p.add_argument("--unroll", type=int, default=1, help="lax.scan unroll factor of the update loop")
     p.add_argument("--json")
     args = p.parse_args()
     dev = jax.devices()[0]
     prec = jax.config.jax_default_matmul_precision or "default"
-    print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}, matmul precision {prec}")
+    xla_flags = os.environ.get("XLA_FLAGS", "")
+    print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}, matmul precision {prec}, "
+          f"scan unroll {args.unroll}, XLA_FLAGS={xla_flags!r}")
     print("| algo | delay | window | seeds | us/update (all seeds) | updates/s per seed | compile s |")
     print("|---|---|---|---|---|---|---|")
     rows = []
     for algo in args.algos.split(","):
         for seeds in map(int, args.seeds.split(",")):
             sec, comp, window = time_updates(algo, args.delay, args.updates, seeds, args.batch,
-                                             [int(h) for h in args.hidden.split(",")])
+                                             [int(h) for h in args.hidden.split(",")], unroll=args.unroll)
             rows.append({"algo": algo, "delay": args.delay, "window": window, "seeds": seeds,
                          "us_per_update": sec * 1e6, "updates_per_s_per_seed": 1 / sec,
-                         "compile_s": comp, "device": dev.device_kind, "jax": jax.__version__, "precision": prec})
+                         "compile_s": comp, "device": dev.device_kind, "jax": jax.__version__, "precision": prec,
+                         "unroll": args.unroll, "xla_flags": xla_flags})
             print(f"| {algo} | {args.delay} | {window} | {seeds} | {sec * 1e6:.0f} | {1 / sec:,.0f} | {comp:.1f} |",
                   flush=True)
     if args.json:

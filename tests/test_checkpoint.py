@@ -1,0 +1,49 @@
+"""Checkpoint signatures: stable across processes, different for different states.
+
+A resumed run is a new process: its state's signature must equal the one
+stored in the checkpoint. The MJX hopper state holds static NumPy wrappers
+whose reprs carry memory addresses; a signature over ``str(treedef)`` differed
+in every process, and a GPU run could not resume.
+"""
+
+import subprocess
+import sys
+
+import jax
+import pytest
+
+from d2ac_jax.checkpoint import state_signature
+from d2ac_jax.config import TrainConfig
+from d2ac_jax.trainer import make_train
+
+CONFIG = dict(env="hopper", algo="d2ac", obs_delay="gamma", num_envs=4, updates_per_step=2, hidden=(16, 16),
+              buffer_size=4000, warmup_steps=40)
+
+SCRIPT = f"""
+import jax
+from d2ac_jax.checkpoint import state_signature
+from d2ac_jax.config import TrainConfig
+from d2ac_jax.trainer import make_train
+print(state_signature(jax.eval_shape(make_train(TrainConfig(**{CONFIG!r})).init, jax.random.key(0))))
+"""
+
+
+def _signature(**overrides) -> str:
+    trainer = make_train(TrainConfig(**{**CONFIG, **overrides}))
+    return state_signature(jax.eval_shape(trainer.init, jax.random.key(0)))
+
+
+@pytest.fixture(scope="module")
+def hopper_signature():
+    return _signature()
+
+
+def test_signature_is_the_same_in_another_process(hopper_signature):
+    out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, check=True,
+                         env={**__import__("os").environ, "JAX_PLATFORMS": "cpu"})
+    assert out.stdout.split()[-1] == hopper_signature
+
+
+@pytest.mark.parametrize("overrides", [dict(num_envs=8), dict(algo="sac"), dict(obs_delay="uniform")])
+def test_signature_changes_with_the_state(hopper_signature, overrides):
+    assert _signature(**overrides) != hopper_signature
