@@ -123,14 +123,18 @@ def brax_throughput(num_envs, upd, s):
     env = brax_envs.get_environment("hopper", backend="mjx")
     seen = []
     t0 = time.perf_counter()
+
+    def progress(step, metrics):  # printed as it comes, so a run cut by a time limit shows where it was
+        seen.append((time.perf_counter() - t0, step, metrics.get("training/sps")))
+        print(f"    brax sac {num_envs} envs: step {step:,} at {seen[-1][0]:.0f} s, sps {seen[-1][2]}", flush=True)
+
     brax_sac.train(environment=env, num_timesteps=s["brax_timesteps"][num_envs], episode_length=1000,
                    num_envs=num_envs, batch_size=256, grad_updates_per_step=upd, min_replay_size=10_000,
                    max_replay_size=1_000_000, num_evals=3, num_eval_envs=16, learning_rate=1e-4,
                    discounting=0.99, seed=0,
                    network_factory=functools.partial(sac_networks.make_sac_networks,
                                                      hidden_layer_sizes=s["hidden"], activation=nn.gelu),
-                   progress_fn=lambda step, m: seen.append((time.perf_counter() - t0, step,
-                                                            m.get("training/sps"))))
+                   progress_fn=lambda step, m: progress(step, m))
     sps = [x[2] for x in seen if x[2] is not None][-1]
     first_epoch_end = [x[0] for x in seen if x[2] is not None][0]
     return sps, sps / num_envs * upd, first_epoch_end
