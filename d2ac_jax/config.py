@@ -183,9 +183,9 @@ class TrainConfig(LearnerConfig):
             raise ConfigError(f"delay_sweep: repeated entries in {list(self.delay_sweep)}")
         if self.delay_sweep:
             self.check_settings(self.delay_settings, key="delay_sweep")
-        _positive(self, "episode_length", "num_envs", "updates_per_step", "total_steps", "buffer_size",
-                  "batch_size", "update_unroll", "num_seeds", "eval_every", "eval_episodes", "checkpoint_every", "keep_checkpoints",
-                  "log_every")
+        _positive(self, "episode_length", "num_envs", "updates_per_step", "update_unroll", "total_steps",
+                  "buffer_size", "batch_size", "num_seeds", "eval_every", "eval_episodes", "checkpoint_every",
+                  "keep_checkpoints", "log_every")
         _non_negative(self, "warmup_steps", "seed")
         rows = self.buffer_size // self.num_envs
         if rows < 1:
