@@ -187,7 +187,7 @@ class TrainConfig(LearnerConfig):
                   "buffer_size", "batch_size", "num_seeds", "eval_every", "eval_episodes", "checkpoint_every",
                   "keep_checkpoints", "log_every")
         _non_negative(self, "warmup_steps", "seed")
-        rows = self.buffer_size // self.num_envs
+        rows = self.buffer_rows
         if rows < 1:
             raise ConfigError(f"buffer_size: {self.buffer_size} transitions hold less than one row of "
                               f"num_envs={self.num_envs}")

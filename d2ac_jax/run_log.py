@@ -21,7 +21,7 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["RunLog", "read_jsonl"]
+__all__ = ["RunLog", "read_jsonl", "last_evaluation"]
 
 STREAMS = ("train", "eval")
 
@@ -36,6 +36,18 @@ def read_jsonl(path: str) -> list[dict]:
         return []
     with open(path) as f:
         return [json.loads(line) for line in f if line.strip()]
+
+
+def last_evaluation(run_dir: str) -> tuple[int | None, list[dict]]:
+    """``(env_steps, rows)`` of the newest evaluation in ``run_dir/eval.jsonl``, rows in run order.
+
+    Only rows with a ``return_mean`` count; ``(None, [])`` if there are none.
+    """
+    rows = [r for r in read_jsonl(os.path.join(run_dir, "eval.jsonl")) if r.get("return_mean") is not None]
+    if not rows:
+        return None, []
+    step = max(r["env_steps"] for r in rows)
+    return step, [r for r in rows if r["env_steps"] == step]
 
 
 class RunLog:

@@ -270,9 +270,8 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         env_steps = sched.env_steps(iterations)
         eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, env_steps))(sweep.run_keys(cfg.seed + 1_000_003))
         returns = np.asarray(jax.device_get(sweep.evaluate(state.agent.policy_params, eval_keys)))
-        metrics = {"return_mean": returns.mean(axis=1),
-                   "return_sem": returns.std(axis=1, ddof=1) / np.sqrt(returns.shape[1])
-                   if returns.shape[1] > 1 else np.zeros(runs)}
+        mean, sem = np.array([mean_and_sem(r) for r in returns]).T  # per run, over its episodes
+        metrics = {"return_mean": mean, "return_sem": sem}
         if sweep.evaluate_undelayed is not None:
             undelayed = np.asarray(jax.device_get(sweep.evaluate_undelayed(state.agent.policy_params, eval_keys)))
             metrics["undelayed_return_mean"] = undelayed.mean(axis=1)
@@ -366,14 +365,11 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
 
 def _last_eval(out_dir: str) -> dict:
     """The newest evaluation in ``eval.jsonl`` (for the summary of a resumed run)."""
-    from d2ac_jax.evaluation import mean_and_sem
-    from d2ac_jax.run_log import read_jsonl
+    from d2ac_jax.run_log import last_evaluation
 
-    rows = [r for r in read_jsonl(os.path.join(out_dir, "eval.jsonl")) if r.get("return_mean") is not None]
-    if not rows:
+    _, last = last_evaluation(out_dir)
+    if not last:
         return {}
-    step = max(r["env_steps"] for r in rows)
-    last = [r for r in rows if r["env_steps"] == step]  # written in run order
     labels = [{k: r[k] for k in ("seed", "delay") if k in r} for r in last]
     return _eval_summary([r["return_mean"] for r in last], labels)
 

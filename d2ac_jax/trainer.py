@@ -30,7 +30,7 @@ from d2ac_jax.config import TrainConfig
 from d2ac_jax.envs import TrainingEnv, make_env
 from d2ac_jax.envs.training import AutoResetState
 
-__all__ = ["TrainState", "Trainer", "make_train", "transition_row"]
+__all__ = ["TrainState", "Trainer", "make_train", "make_update_loop", "transition_row"]
 
 
 @struct.dataclass
@@ -86,6 +86,47 @@ def transition_row(env_state: AutoResetState, action: jax.Array, next_state: Aut
     if history:
         row["history"] = env_state.info["action_history"]
     return row
+
+
+def make_update_loop(agent: Agent, config: TrainConfig) -> Callable:
+    """``update_many(agent_state, sample, key) -> (agent_state, metrics)``: one iteration's updates.
+
+    Runs ``config.updates_per_step`` updates in a ``lax.scan``, each on a
+    fresh batch ``sample(key)``; metrics are stacked per scan step. When
+    ``updates_per_step`` is a multiple of ``policy_delay`` every iteration
+    starts on a step that is a multiple of it, so the actor step's place is
+    known statically: each scan step runs ``policy_delay`` critic steps and
+    then the actor step, with no cond (a cond becomes a select running both
+    branches under a vmap over seeds). Same schedule as ``agent.update``,
+    which is used otherwise.
+    """
+    policy_delay = config.policy_delay
+    grouped = config.updates_per_step % policy_delay == 0
+
+    def update_many(agent_state: AgentState, sample: Callable[[jax.Array], dict], key: jax.Array):
+        if not grouped:
+            def one(s, k):
+                sample_key, step_key = jax.random.split(k)
+                return agent.update(s, sample(sample_key), step_key)
+
+            return jax.lax.scan(one, agent_state, jax.random.split(key, config.updates_per_step),
+                                unroll=config.update_unroll)
+
+        def group(s, k):
+            keys = jax.random.split(k, 2 * policy_delay + 1)
+            critic_metrics = []
+            for i in range(policy_delay):
+                batch = sample(keys[2 * i])
+                s, m = agent.critic_step(s, batch, keys[2 * i + 1])
+                critic_metrics.append(m)
+            s, actor_metrics = agent.actor_step(s, batch, keys[-1])
+            summed = jax.tree.map(lambda *x: sum(x), *critic_metrics)
+            return s, {**summed, **actor_metrics, "actor_updates": jnp.ones((), jnp.float32)}
+
+        return jax.lax.scan(group, agent_state, jax.random.split(key, config.updates_per_step // policy_delay),
+                            unroll=config.update_unroll)
+
+    return update_many
 
 
 def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None) -> Trainer:
@@ -163,43 +204,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         # first reported training returns mix random and policy actions.
         return state
 
-    policy_delay = config.policy_delay
-    grouped = config.updates_per_step % policy_delay == 0
-
-    def update_many(agent_state: AgentState, buf, key: jax.Array):
-        """``updates_per_step`` updates on fresh batches; metrics stacked per scan step.
-
-        When ``updates_per_step`` is a multiple of ``policy_delay`` every
-        iteration starts on a step that is a multiple of it, so the actor
-        step's place is known statically: each scan step runs ``policy_delay``
-        critic steps and then the actor step, with no cond (a cond becomes a
-        select running both branches under a vmap over seeds). Same schedule
-        as ``agent.update``, which is used otherwise.
-        """
-        def sample(k):
-            return buffer_lib.sample(buf, k, config.batch_size, window)
-
-        if not grouped:
-            def one(s, k):
-                sample_key, step_key = jax.random.split(k)
-                return agent.update(s, sample(sample_key), step_key)
-
-            return jax.lax.scan(one, agent_state, jax.random.split(key, config.updates_per_step),
-                                unroll=config.update_unroll)
-
-        def group(s, k):
-            keys = jax.random.split(k, 2 * policy_delay + 1)
-            critic_metrics = []
-            for i in range(policy_delay):
-                batch = sample(keys[2 * i])
-                s, m = agent.critic_step(s, batch, keys[2 * i + 1])
-                critic_metrics.append(m)
-            s, actor_metrics = agent.actor_step(s, batch, keys[-1])
-            summed = jax.tree.map(lambda *x: sum(x), *critic_metrics)
-            return s, {**summed, **actor_metrics, "actor_updates": jnp.ones((), jnp.float32)}
-
-        return jax.lax.scan(group, agent_state, jax.random.split(key, config.updates_per_step // policy_delay),
-                            unroll=config.update_unroll)
+    update_many = make_update_loop(agent, config)
 
     def iteration(state: TrainState, _):
         key, act_key, update_key = jax.random.split(state.key, 3)
@@ -207,7 +212,8 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
                            history=state.env.info["action_history"])
         state, episodes = env_step(state.replace(key=key), action)
 
-        agent_state, metrics = update_many(state.agent, state.buffer, update_key)
+        agent_state, metrics = update_many(
+            state.agent, lambda k: buffer_lib.sample(state.buffer, k, config.batch_size, window), update_key)
         state = state.replace(agent=agent_state, iterations=state.iterations + 1)
         return state, (jax.tree.map(jnp.sum, metrics), episodes)
 

@@ -27,7 +27,6 @@ import sys
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -36,8 +35,7 @@ sys.path[:0] = [HERE, os.path.dirname(HERE)]
 import bench_env  # noqa: E402
 import bench_update  # noqa: E402
 from d2ac_jax.config import TrainConfig  # noqa: E402
-from d2ac_jax.envs import make_env  # noqa: E402
-from d2ac_jax.sweep import make_sweep, seed_keys  # noqa: E402
+from d2ac_jax.sweep import make_sweep  # noqa: E402
 from d2ac_jax.trainer import make_train  # noqa: E402
 
 SIZES = {
@@ -68,15 +66,11 @@ def table(title, header, rows):
 def section_env(s, out):
     rows = []
     for n in s["env_sizes"]:
-        raw = bench_env.raw_env("hopper", "mjx", 1000, n)
-        delayed = make_env("hopper", obs_delay="uniform", num_envs=n)
-        raw_state, delayed_state = bench_env.initial_states(delayed, 0)
-        _, raw_t, _ = bench_env.time_env(raw_state, raw.step, raw.action_size, n, s["env_steps"], 2)
-        _, del_t, _ = bench_env.time_env(delayed_state, delayed.step, raw.action_size, n, s["env_steps"], 2)
-        rows.append([str(n), f"{n * s['env_steps'] / raw_t:,.0f}", f"{n * s['env_steps'] / del_t:,.0f}",
-                     f"{100 * (del_t / raw_t - 1):+.1f} %"])
-        out.append({"section": "env", "num_envs": n, "raw_steps_per_s": n * s["env_steps"] / raw_t,
-                    "delayed_steps_per_s": n * s["env_steps"] / del_t})
+        r = bench_env.measure("hopper", "mjx", "uniform", "none", 1000, n, s["env_steps"], 2)
+        rows.append([str(n), f"{r['raw_steps_per_s']:,.0f}", f"{r['delayed_steps_per_s']:,.0f}",
+                     f"{r['overhead_pct']:+.1f} %"])
+        out.append({"section": "env", "num_envs": n, "raw_steps_per_s": r["raw_steps_per_s"],
+                    "delayed_steps_per_s": r["delayed_steps_per_s"]})
     table("a. env steps/s, hopper, uniform obs delay", ["num envs", "raw", "delayed", "overhead"], rows)
 
 
@@ -89,15 +83,20 @@ def section_update(s, out):
     table("b. learner updates, batch 256", ["algo", "window", "us/update", "updates/s", "compile s"], rows)
 
 
+def bench_config(s, algo, delay, num_envs, upd, seeds=1, buffer_size=None) -> TrainConfig:
+    """The hopper run every section measures: batch 256, ``s``'s networks, buffer and unroll."""
+    return TrainConfig(env="hopper", algo=algo, obs_delay=delay, num_envs=num_envs, updates_per_step=upd,
+                       buffer_size=buffer_size or s["buffer"], batch_size=256, warmup_steps=10_000,
+                       hidden=s["hidden"], num_seeds=seeds, update_unroll=s["unroll"])
+
+
 def ours_throughput(algo, delay, num_envs, upd, s, iters=None, seeds=1):
     """(env steps/s per seed, updates/s per seed, start-up s, seconds per iteration)."""
     iters = iters or max(10, 20_000 // upd)  # about 2e4 updates per timed chunk
-    cfg = TrainConfig(env="hopper", algo=algo, obs_delay=delay, num_envs=num_envs, updates_per_step=upd,
-                      buffer_size=s["buffer"], batch_size=256, warmup_steps=10_000, hidden=s["hidden"],
-                      num_seeds=seeds, update_unroll=s["unroll"])
+    cfg = bench_config(s, algo, delay, num_envs, upd, seeds)
     t0 = time.perf_counter()
     sweep = make_sweep(make_train(cfg), seeds, iters)
-    state = sweep.init(seed_keys(0, seeds))
+    state = sweep.init(sweep.run_keys(cfg.seed))
     run = sweep.run.lower(state).compile()
     state, m = run(state)
     jax.block_until_ready(state)
@@ -134,7 +133,7 @@ def brax_throughput(num_envs, upd, s):
                    discounting=0.99, seed=0,
                    network_factory=functools.partial(sac_networks.make_sac_networks,
                                                      hidden_layer_sizes=s["hidden"], activation=nn.gelu),
-                   progress_fn=lambda step, m: progress(step, m))
+                   progress_fn=progress)
     sps = [x[2] for x in seen if x[2] is not None][-1]
     first_epoch_end = [x[0] for x in seen if x[2] is not None][0]
     return sps, sps / num_envs * upd, first_epoch_end
@@ -192,8 +191,7 @@ def section_seeds(s, out):
 
 def section_memory(s, out):
     num_envs, upd = s["paper"][0]
-    cfg = TrainConfig(env="hopper", algo="d2ac", obs_delay="uniform", num_envs=num_envs,
-                      updates_per_step=upd, buffer_size=1_000_000, hidden=s["hidden"])
+    cfg = bench_config(s, "d2ac", "uniform", num_envs, upd, buffer_size=1_000_000)
     shapes = jax.eval_shape(make_train(cfg).init, jax.random.PRNGKey(0))
     total = sum(np.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(shapes))
     buf = sum(np.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(shapes.buffer))

@@ -132,6 +132,22 @@ def row(r):
             f"| {r['delayed_compile_s']:.1f} |")
 
 
+def measure(env, backend, obs_delay, action_delay, episode_length, num_envs, steps, repeats, seed=0) -> dict:
+    """Raw vs delayed env steps/s at ``num_envs`` envs: one result row (without the device columns)."""
+    raw = raw_env(env, backend, episode_length, num_envs)
+    delayed = make_env(env, obs_delay=obs_delay, action_delay=action_delay, episode_length=episode_length,
+                       backend=backend, num_envs=num_envs)
+    act = raw.action_size
+    raw_state, delayed_state = initial_states(delayed, seed)
+    raw_c, raw_t, _ = time_env(raw_state, raw.step, act, num_envs, steps, repeats)
+    del raw_state
+    del_c, del_t, _ = time_env(delayed_state, delayed.step, act, num_envs, steps, repeats)
+    return dict(env=env, backend=backend, obs_delay=obs_delay, action_delay=action_delay, num_envs=num_envs,
+                steps=steps, repeats=repeats, raw_s=raw_t, delayed_s=del_t,
+                raw_steps_per_s=num_envs * steps / raw_t, delayed_steps_per_s=num_envs * steps / del_t,
+                overhead_pct=100.0 * (del_t / raw_t - 1.0), raw_compile_s=raw_c, delayed_compile_s=del_c)
+
+
 def main(argv=None):
     args = parse_args(argv)
     device = jax.devices()[0]
@@ -143,21 +159,8 @@ def main(argv=None):
     print(RULE, flush=True)
     results = []
     for n in args.sizes:
-        raw = raw_env(args.env, args.backend, args.episode_length, n)
-        delayed = make_env(args.env, obs_delay=args.obs_delay, action_delay=args.action_delay,
-                           episode_length=args.episode_length, backend=args.backend, num_envs=n)
-        act = raw.action_size
-        raw_state, delayed_state = initial_states(delayed, args.seed)
-        raw_c, raw_t, _ = time_env(raw_state, raw.step, act, n, args.steps, args.repeats)
-        del raw_state
-        del_c, del_t, _ = time_env(delayed_state, delayed.step, act, n, args.steps, args.repeats)
-        del delayed_state
-        r = dict(meta, env=args.env, backend=args.backend, obs_delay=args.obs_delay,
-                 action_delay=args.action_delay, num_envs=n, steps=args.steps, repeats=args.repeats,
-                 raw_s=raw_t, delayed_s=del_t,
-                 raw_steps_per_s=n * args.steps / raw_t, delayed_steps_per_s=n * args.steps / del_t,
-                 overhead_pct=100.0 * (del_t / raw_t - 1.0),
-                 raw_compile_s=raw_c, delayed_compile_s=del_c)
+        r = dict(meta, **measure(args.env, args.backend, args.obs_delay, args.action_delay, args.episode_length,
+                                 n, args.steps, args.repeats, args.seed))
         results.append(r)
         print(row(r), flush=True)
     if args.out:

@@ -90,7 +90,7 @@ def worker_main(spec: dict, out_path: str) -> None:
     import numpy as np
 
     from d2ac_jax.config import TrainConfig
-    from d2ac_jax.sweep import make_sweep, seed_keys
+    from d2ac_jax.sweep import make_sweep
     from d2ac_jax.trainer import make_train
 
     n, runs = spec["devices"], spec["runs"]

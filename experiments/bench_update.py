@@ -16,7 +16,6 @@ import time
 import jax
 import jax.numpy as jnp
 
-from d2ac_jax import delays
 from d2ac_jax.agents import make_agent
 from d2ac_jax.config import ALGORITHMS, TrainConfig
 

@@ -138,31 +138,22 @@ def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: l
     return all_done
 
 
-def final_returns(run_dir: str) -> dict[str, list[float]]:
-    """delay -> final evaluation return of each seed (the last evaluation of the run)."""
-    from d2ac_jax.run_log import read_jsonl
+def final_returns(run_dir: str) -> tuple[int, dict[str, list[float]]]:
+    """``(env_steps, delay -> final evaluation return of each seed)`` of the run's last evaluation."""
+    from d2ac_jax.run_log import last_evaluation
 
-    rows = [r for r in read_jsonl(os.path.join(run_dir, "eval.jsonl")) if r.get("return_mean") is not None]
-    if not rows:
-        return {}
-    last = max(r["env_steps"] for r in rows)
+    step, rows = last_evaluation(run_dir)
     out: dict[str, list[float]] = {}
     for r in rows:
-        if r["env_steps"] == last:
-            out.setdefault(r.get("delay"), []).append(r["return_mean"])
-    return out
+        out.setdefault(r.get("delay"), []).append(r["return_mean"])
+    return step or 0, out
 
 
 def collect(groups, out: str) -> dict:
     """``results[(env, delay)][algo] = (mean, sem, n_seeds, env_steps)``."""
-    from d2ac_jax.run_log import read_jsonl
-
     results: dict = {}
     for env, algo, delays, name in groups:
-        run_dir = os.path.join(out, name)
-        finals = final_returns(run_dir)
-        rows = read_jsonl(os.path.join(run_dir, "eval.jsonl"))
-        steps = max((r["env_steps"] for r in rows), default=0)
+        steps, finals = final_returns(os.path.join(out, name))
         for delay, vals in finals.items():
             results.setdefault((env, delay), {})[algo] = (*mean_sem(vals), len(vals), steps)
     return results

@@ -72,21 +72,21 @@ def test_unknown_key_in_file_names_file_and_key(tmp_path):
     assert "learning_rate" in str(e.value) and str(path) in str(e.value)
 
 
-def test_bad_files(tmp_path):
-    with pytest.raises(ConfigError, match="cannot read config file"):
-        config_lib.load_yaml(str(tmp_path / "missing.yaml"))
-    bad = tmp_path / "bad.yaml"
-    bad.write_text("env: [point\n")
-    with pytest.raises(ConfigError, match="not valid YAML"):
-        config_lib.load_yaml(str(bad))
-    seq = tmp_path / "seq.yaml"
-    seq.write_text("- env\n- point\n")
-    with pytest.raises(ConfigError, match="expected a mapping"):
-        config_lib.load_yaml(str(seq))
-    wrong = tmp_path / "wrong.yaml"
-    wrong.write_text("env: point\nbatch_size: lots\n")
-    with pytest.raises(ConfigError, match="batch_size"):
-        config_lib.load_yaml(str(wrong))
+@pytest.mark.parametrize("text,match", [
+    (None, "cannot read config file"),  # no file at all
+    ("env: [point\n", "not valid YAML"),
+    ("- env\n- point\n", "expected a mapping"),
+    ("env: point\nbatch_size: lots\n", "batch_size"),
+])
+def test_bad_files(tmp_path, text, match):
+    path = tmp_path / "config.yaml"
+    if text is not None:
+        path.write_text(text)
+    with pytest.raises(ConfigError, match=match):
+        config_lib.load_yaml(str(path))
+
+
+def test_empty_file_is_the_defaults(tmp_path):
     empty = tmp_path / "empty.yaml"
     empty.write_text("")
     assert config_lib.load_yaml(str(empty)) == TrainConfig()

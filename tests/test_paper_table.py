@@ -46,7 +46,7 @@ def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
     assert paper_table.main(["--quick", "--out", out]) == 0
     text = open(os.path.join(out, "RESULTS.md")).read()
     assert "Not all runs have finished" not in text
-    finals = {name: paper_table.final_returns(os.path.join(out, name)) for name in ("point_d2ac", "point_sac")}
+    finals = {name: paper_table.final_returns(os.path.join(out, name))[1] for name in ("point_d2ac", "point_sac")}
     for name, per_delay in finals.items():
         assert set(per_delay) == {"constant:1", "gamma"} and all(len(v) == 2 for v in per_delay.values())
     m, s = paper_table.mean_sem(finals["point_d2ac"]["gamma"])
