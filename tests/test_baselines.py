@@ -20,7 +20,6 @@ from d2ac_jax.config import ALGORITHMS, AgentConfig, TrainConfig, history_length
 from d2ac_jax.evaluation import make_evaluate
 from d2ac_jax.trainer import make_train
 
-OTHER_ALGOS = ("d2ac", "dsac", "sac", "sac_sdr")
 OFFSET = 10.0  # keeps the relu units of the hand-set networks in their linear range
 
 

@@ -16,7 +16,6 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 
 from d2ac_jax.config import TrainConfig
 from d2ac_jax.envs import make_env

@@ -7,6 +7,8 @@ every 2nd critic step, whether the trainer places it statically (an even
 scan's unroll factor changes nothing but speed.
 """
 
+import functools
+
 import jax
 import numpy as np
 import optax
@@ -31,6 +33,7 @@ def _adam_count(opt_state) -> int:
     return int(counts[0])
 
 
+@functools.cache  # the configs are frozen (hashable); two tests share the unroll-1 run
 def _train(cfg: TrainConfig):
     trainer = make_train(cfg)
     state = jax.jit(trainer.init)(jax.random.key(3))
