@@ -77,7 +77,8 @@ def section_env(s, out):
 def section_update(s, out):
     rows = []
     for algo in ("d2ac", "dsac", "sac"):
-        sec, comp, window = bench_update.time_updates(algo, "uniform", s["updates"], 1, 256, s["hidden"])
+        sec, comp, window = bench_update.time_updates(algo, "uniform", s["updates"], 1, 256, s["hidden"],
+                                                      unroll=s["unroll"])
         rows.append([algo, str(window), f"{sec * 1e6:.0f}", f"{1 / sec:,.0f}", f"{comp:.1f}"])
         out.append({"section": "update", "algo": algo, "us_per_update": sec * 1e6})
     table("b. learner updates, batch 256", ["algo", "window", "us/update", "updates/s", "compile s"], rows)

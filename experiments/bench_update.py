@@ -18,17 +18,18 @@ import jax.numpy as jnp
 
 from d2ac_jax.agents import make_agent
 from d2ac_jax.config import ALGORITHMS, TrainConfig
+from d2ac_jax.trainer import make_update_loop
 
 
 def synthetic_batch(key, batch: int, window: int, obs: int, act: int) -> dict:
-    k = jax.random.split(key, 4)
+    k = jax.random.split(key, 5)
     return {
         "obs": jax.random.normal(k[0], (batch, window, obs)),
         "action": jax.random.uniform(k[1], (batch, window, act), minval=-1, maxval=1),
         "reward": jax.random.normal(k[2], (batch, window)),
         "terminal": jnp.zeros((batch, window)),
         "episode_end": (jax.random.uniform(k[3], (batch, window)) < 0.01).astype(jnp.float32),
-        "next_obs": jax.random.normal(k[0], (batch, window, obs)),
+        "next_obs": jax.random.normal(k[4], (batch, window, obs)),
     }
 
 
@@ -36,23 +37,32 @@ def time_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, 
                  unroll: int = 1):
     """(seconds per update for all seeds together, compile seconds, window).
 
-    ``unroll``: ``lax.scan`` unroll factor of the update loop (fewer loop
-    iterations, each with ``unroll`` updates, for XLA to schedule together).
+    The updates run as in training: the trainer's own loop
+    (:func:`d2ac_jax.trainer.make_update_loop`, ``n`` updates per call, the
+    actor step placed statically when ``n`` is a multiple of the policy
+    delay), vmapped over seeds only when there are several, as
+    :func:`d2ac_jax.sweep.make_sweep` does (a vmap turns the actor step's
+    cond into a select that runs it on every update).
+    ``unroll``: ``lax.scan`` unroll factor of the update loop.
     """
-    cfg = TrainConfig(algo=algo, obs_delay=delay, hidden=tuple(hidden), batch_size=batch)
+    cfg = TrainConfig(algo=algo, obs_delay=delay, hidden=tuple(hidden), batch_size=batch, updates_per_step=n,
+                      update_unroll=unroll)
     agent = make_agent(cfg.agent(obs, act))
     window = cfg.window
     pmf = jnp.asarray(cfg.target_pmf, jnp.float32)
     data = synthetic_batch(jax.random.PRNGKey(1), batch, window, obs, act)
+    update_many = make_update_loop(agent, cfg)
 
     def run(state, key):
-        def body(s, k):
-            return agent.update(s, data, k)[0], None
-        return jax.lax.scan(body, state, jax.random.split(key, n), unroll=unroll)[0]
+        return update_many(state, lambda k: data, key)[0]
 
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
     states = jax.vmap(lambda k: agent.init(k, pmf))(keys)
-    fn = jax.jit(jax.vmap(run), donate_argnums=0)
+    if seeds == 1:
+        fn = jax.jit(lambda s, k: jax.tree.map(lambda x: x[None], run(jax.tree.map(lambda x: x[0], s), k[0])),
+                     donate_argnums=0)
+    else:
+        fn = jax.jit(jax.vmap(run), donate_argnums=0)
     t0 = time.perf_counter()
     fn = fn.lower(states, keys).compile()
     compile_s = time.perf_counter() - t0

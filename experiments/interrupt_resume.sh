@@ -10,7 +10,10 @@
 # The signal goes to the trainer's pid alone: a signal to the whole process group
 # (a terminal's Ctrl-C, `timeout`) can also kill the compiler mid-compile.
 set -u
-out=$1; wait_s=${2:-10}; shift 2; [ "${1:-}" = "--" ] && shift
+out=${1:?OUT_DIR}; shift
+wait_s=10
+if [ "${1:-}" != "--" ] && [ -n "${1:-}" ]; then wait_s=$1; shift; fi
+[ "${1:-}" = "--" ] && shift
 py=${PYTHON:-python3}
 log1="$out.part1.log"; log2="$out.part2.log"
 start=$(date +%s)
