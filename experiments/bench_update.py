@@ -33,17 +33,16 @@ def synthetic_batch(key, batch: int, window: int, obs: int, act: int) -> dict:
     }
 
 
-def time_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3, repeats=3,
-                 unroll: int = 1):
-    """(seconds per update for all seeds together, compile seconds, window).
+def compiled_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3,
+                     unroll: int = 1):
+    """(compiled fn, agent states, keys, compile seconds, window): ``fn(states, keys)`` runs ``n`` updates.
 
     The updates run as in training: the trainer's own loop
-    (:func:`d2ac_jax.trainer.make_update_loop`, ``n`` updates per call, the
-    actor step placed statically when ``n`` is a multiple of the policy
-    delay), vmapped over seeds only when there are several, as
-    :func:`d2ac_jax.sweep.make_sweep` does (a vmap turns the actor step's
-    cond into a select that runs it on every update).
-    ``unroll``: ``lax.scan`` unroll factor of the update loop.
+    (:func:`d2ac_jax.trainer.make_update_loop`, the actor step placed
+    statically when ``n`` is a multiple of the policy delay), vmapped over
+    seeds only when there are several, as :func:`d2ac_jax.sweep.make_sweep`
+    does (a vmap turns the actor step's cond into a select that runs it on
+    every update). ``unroll``: ``lax.scan`` unroll factor of the update loop.
     """
     cfg = TrainConfig(algo=algo, obs_delay=delay, hidden=tuple(hidden), batch_size=batch, updates_per_step=n,
                       update_unroll=unroll)
@@ -65,7 +64,13 @@ def time_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, 
         fn = jax.jit(jax.vmap(run), donate_argnums=0)
     t0 = time.perf_counter()
     fn = fn.lower(states, keys).compile()
-    compile_s = time.perf_counter() - t0
+    return fn, states, keys, time.perf_counter() - t0, window
+
+
+def time_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3, repeats=3,
+                 unroll: int = 1):
+    """(seconds per update for all seeds together, compile seconds, window); see :func:`compiled_updates`."""
+    fn, states, keys, compile_s, window = compiled_updates(algo, delay, n, seeds, batch, hidden, obs, act, unroll)
     states = fn(states, keys)
     jax.block_until_ready(states)
     best = float("inf")

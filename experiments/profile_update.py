@@ -1,0 +1,153 @@
+"""Where an update's time goes: ``python experiments/profile_update.py --algo d2ac --seeds 1,8``.
+
+For each seed count it compiles the trainer's update loop on a synthetic
+batch (as ``bench_update.py`` times it), runs it once to warm up, then once
+under ``jax.profiler`` and reads the device events of the trace back
+(``trace.json.gz``). It prints, per update: wall time, device busy time (the
+union of kernel intervals, so gaps are launch or host overhead), kernel
+count, XLA's own FLOP and byte counts of one update, and the kernels that take
+the most time with the HLO op each came from.
+
+On CPU there are no device kernel events; the script then says so and prints
+only the wall time and XLA's counts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import glob
+import gzip
+import json
+import os
+import sys
+import tempfile
+import time
+
+import jax
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import bench_update  # noqa: E402
+
+
+def read_trace(log_dir: str) -> dict:
+    """The newest ``*.trace.json.gz`` under ``log_dir`` as a dict."""
+    paths = glob.glob(os.path.join(log_dir, "plugins", "profile", "*", "*.trace.json.gz"))
+    if not paths:
+        raise FileNotFoundError(f"no trace.json.gz under {log_dir}")
+    with gzip.open(max(paths, key=os.path.getmtime)) as f:
+        return json.load(f)
+
+
+def device_kernels(trace: dict) -> list[dict]:
+    """Complete events on device stream lines: ``{name, ts, dur, args}`` (us).
+
+    A GPU device's process holds stream lines (one event per kernel or copy)
+    and derived lines ("XLA Ops", "XLA Modules") that repeat the same time;
+    only the stream lines are kept so that nothing is counted twice.
+    """
+    events = trace.get("traceEvents", [])
+    devices = {e["pid"] for e in events if e.get("ph") == "M" and e.get("name") == "process_name"
+               and "/device:" in str(e.get("args", {}).get("name", "")) and "CPU" not in e["args"]["name"]}
+    threads = {(e["pid"], e["tid"]): str(e.get("args", {}).get("name", "")) for e in events
+               if e.get("ph") == "M" and e.get("name") == "thread_name"}
+    on_device = [e for e in events if e.get("ph") == "X" and e.get("pid") in devices]
+    streams = [e for e in on_device if "stream" in threads.get((e["pid"], e.get("tid")), "").lower()]
+    if streams or not on_device:
+        return streams
+    # Unknown line names: keep every line but the derived per-module one.
+    return [e for e in on_device if "module" not in threads.get((e["pid"], e.get("tid")), "").lower()]
+
+
+def busy_time(kernels: list[dict]) -> float:
+    """Length of the union of the kernels' intervals (us)."""
+    spans = sorted((k["ts"], k["ts"] + k["dur"]) for k in kernels)
+    total, end = 0.0, -float("inf")
+    for a, b in spans:
+        if b > end:
+            total += b - max(a, end)
+            end = b
+    return total
+
+
+def hlo_op(kernel: dict) -> str:
+    args = kernel.get("args", {})
+    for key in ("hlo_op", "long_name", "tf_op", "name"):
+        if key in args:
+            return str(args[key])[:110]
+    return ""
+
+
+def profile(algo: str, delay: str, seeds: int, n: int, hidden, log_dir: str, top: int) -> dict:
+    fn, states, keys, compile_s, window = bench_update.compiled_updates(algo, delay, n, seeds, 256, hidden)
+    cost = fn.cost_analysis() or {}
+    cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+    states = fn(states, keys)
+    jax.block_until_ready(states)
+    t0 = time.perf_counter()
+    states = fn(states, keys)
+    jax.block_until_ready(states)
+    wall = (time.perf_counter() - t0) / n
+    jax.profiler.start_trace(log_dir)
+    states = fn(states, keys)
+    jax.block_until_ready(states)
+    jax.profiler.stop_trace()
+    kernels = device_kernels(read_trace(log_dir))
+    by_name = collections.defaultdict(lambda: [0.0, 0, ""])
+    for k in kernels:
+        entry = by_name[k["name"]]
+        entry[0] += k["dur"]
+        entry[1] += 1
+        entry[2] = entry[2] or hlo_op(k)
+    ranked = sorted(by_name.items(), key=lambda kv: -kv[1][0])[:top]
+    return {"algo": algo, "seeds": seeds, "window": window, "updates": n, "compile_s": compile_s,
+            "wall_us_per_update": wall * 1e6,
+            "busy_us_per_update": busy_time(kernels) / n if kernels else None,
+            "kernel_us_per_update": sum(k["dur"] for k in kernels) / n if kernels else None,
+            "kernels_per_update": len(kernels) / n if kernels else None,
+            # XLA counts a while loop's body once: these are for the whole loop body.
+            "xla_flops_loop_body": cost.get("flops"), "xla_bytes_loop_body": cost.get("bytes accessed"),
+            "top": [{"kernel": name[:90], "us_per_update": t / n, "calls_per_update": c / n, "hlo": op}
+                    for name, (t, c, op) in ranked]}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--algo", default="d2ac")
+    p.add_argument("--delay", default="uniform")
+    p.add_argument("--seeds", default="1,8")
+    p.add_argument("--updates", type=int, default=200)
+    p.add_argument("--hidden", default="256,256,256")
+    p.add_argument("--top", type=int, default=15)
+    p.add_argument("--trace-dir", help="keep the raw traces here (default: a temporary folder)")
+    p.add_argument("--json")
+    args = p.parse_args(argv)
+    dev = jax.devices()[0]
+    print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}, matmul precision "
+          f"{jax.config.jax_default_matmul_precision or 'default'}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+    results = []
+    for seeds in map(int, args.seeds.split(",")):
+        log_dir = os.path.join(args.trace_dir, f"{args.algo}_{seeds}") if args.trace_dir else tempfile.mkdtemp()
+        r = profile(args.algo, args.delay, seeds, args.updates, [int(h) for h in args.hidden.split(",")], log_dir,
+                    args.top)
+        results.append(r)
+        fmt = lambda x, f: "n/a" if x is None else format(x, f)  # noqa: E731
+        print(f"\n## {args.algo}, {args.delay} (window {r['window']}), {seeds} seed(s), {args.updates} updates")
+        print(f"wall {r['wall_us_per_update']:.0f} us/update; device busy {fmt(r['busy_us_per_update'], '.0f')} us; "
+              f"kernel time {fmt(r['kernel_us_per_update'], '.0f')} us; "
+              f"{fmt(r['kernels_per_update'], '.1f')} kernels/update; XLA loop body: "
+              f"{fmt(r['xla_flops_loop_body'], '.3g')} flop, {fmt(r['xla_bytes_loop_body'], '.3g')} bytes")
+        if r["top"]:
+            print("| kernel | us/update | calls/update | HLO op |\n|---|---|---|---|")
+            for t in r["top"]:
+                print(f"| {t['kernel']} | {t['us_per_update']:.1f} | {t['calls_per_update']:.1f} | {t['hlo']} |")
+        else:
+            print("(no device kernel events in the trace: a CPU run)")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
