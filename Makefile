@@ -24,7 +24,7 @@ test: $(STAMP)
 test-all: $(STAMP)
 	JAX_PLATFORMS=$${JAX_PLATFORMS:-cpu} $(PY) -m pytest -q --runslow $(ARGS)
 
-# CPU-sized; on a GPU: experiments/bench_gpu.sh all OUT_DIR (parts of < 10 min; docs/BENCHMARKS.md).
+# CPU-sized; on a GPU: experiments/bench_gpu.sh OUT_DIR STEP... (steps fit 10-min commands; docs/BENCHMARKS.md).
 bench: $(STAMP)
 	$(PY) experiments/bench_env.py --quick
 	$(PY) experiments/bench.py $(ARGS)

@@ -39,6 +39,8 @@ __all__ = [
     "constant",
     "joint",
     "sample_delays",
+    "run_max_delay",
+    "mask_history",
     "NAMED_PMFS",
     "SPEC_HELP",
 ]
@@ -140,6 +142,24 @@ def sample_delays(key: jax.Array, pmf: jax.Array, shape: tuple[int, ...] = ()) -
     u = jax.random.uniform(key, shape, dtype=cdf.dtype) * cdf[-1]
     idx = jnp.searchsorted(cdf, u, side="right")
     return jnp.minimum(idx, pmf.shape[0] - 1).astype(jnp.int32)
+
+
+def run_max_delay(pmf: jax.Array) -> jax.Array:
+    """The largest delay with nonzero mass in a (zero-padded) pmf ``[L]``: an int32 scalar."""
+    return jnp.max(jnp.where(pmf > 0, jnp.arange(pmf.shape[-1]), 0), axis=-1).astype(jnp.int32)
+
+
+def mask_history(history: jax.Array, used: jax.Array | int) -> jax.Array:
+    """``history`` ``[..., M, act_dim]`` (oldest first) with all but the newest ``used`` slots zeroed.
+
+    A delay sweep pads every run's action history to the largest max delay
+    M; a run whose own max total delay is ``used`` < M keeps zeros in the
+    older slots, exactly what its unpadded history would give a network
+    (a zero input adds nothing to the first layer).
+    """
+    m = history.shape[-2]
+    keep = jnp.arange(m) >= m - used
+    return jnp.where(keep[:, None], history, jnp.zeros((), history.dtype))
 
 
 def _validated_pmf(pmf) -> np.ndarray:

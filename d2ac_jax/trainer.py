@@ -53,6 +53,7 @@ class DelayTable:
     obs_pmf: jax.Array  # [D, max_obs_delay + 1]
     action_pmf: jax.Array  # [D, max_action_delay + 1]
     target_pmf: jax.Array  # [D, window]
+    history_used: jax.Array  # [D] int32 newest action-history slots each setting fills (its max total delay)
 
     def __len__(self) -> int:
         return len(self.names)
@@ -162,7 +163,8 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         obs_pmf=jnp.stack([r[0] for r in table_rows]),
         action_pmf=jnp.stack([r[1] for r in table_rows]),
         target_pmf=jnp.stack([jnp.pad(jnp.asarray(c.target_pmf, jnp.float32), (0, window - c.window))
-                              for c in settings]))
+                              for c in settings]),
+        history_used=jnp.asarray([c.history_size for c in settings], jnp.int32))
     n = config.num_envs
     warmup_iterations = config.warmup_iterations_for(window)
 
@@ -185,7 +187,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         env_state = env.reset(env_key, delay_table.obs_pmf[delay_index], delay_table.action_pmf[delay_index])
         example = transition_row(env_state, jnp.zeros((n, env.action_size)), env_state, augmented)
         state = TrainState(
-            agent=agent.init(agent_key, delay_table.target_pmf[delay_index]),
+            agent=agent.init(agent_key, delay_table.target_pmf[delay_index], delay_table.history_used[delay_index]),
             env=env_state,
             buffer=buffer_lib.init(config.buffer_rows, example),
             key=key,

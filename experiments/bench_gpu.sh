@@ -1,41 +1,65 @@
 #!/usr/bin/env bash
-# The performance issue's GPU benchmark in parts that each fit a 10-minute command.
+# The performance issue's GPU benchmark as steps that fit a 10-minute command.
 #
-#   experiments/bench_gpu.sh PART OUT_DIR      (PART: 1, 2, 3, 4 or all)
+#   BUDGET=560 experiments/bench_gpu.sh OUT_DIR STEP [STEP ...]
 #
-#   1  env, update and memory sections; updates at highest precision and with
-#      the cuBLASLt epilogue flag (about 6 min)
-#   2  end-to-end at 4096 envs x 204 updates: ours sac, ours d2ac, brax SAC (about 6 min)
-#   3  end-to-end at 160 envs x 8 updates, then the seeds section (about 8 min)
-#   4  paper-scale run of d2ac, 1 and 8 seeds, extrapolated from 1e5 updates (about 5 min)
+# Steps run in the order given, each under min(its own cap, what is left of BUDGET seconds);
+# a step with under 30 s left is skipped and says so. Steps (cap in s):
+#   e2e4096   c. end-to-end, 4096 envs x 204 updates: ours sac, ours d2ac, brax SAC      (300)
+#   e2e160    c. the same at 160 envs x 8 updates                                         (220)
+#   update    b. updates, 1 and 8 seeds, d2ac/dsac/sac, default matmul precision          (110)
+#   highest   b. d2ac and sac updates, 1 seed, JAX_DEFAULT_MATMUL_PRECISION=highest        (50)
+#   paper     f. paper-scale d2ac, 8 then 1 seed, extrapolated from 1e5 updates; e. memory (230)
+#   seeds     d. d2ac training with 1, 4, 16, 64 vmapped seeds                            (230)
+#   profile   where a d2ac update's device time goes, 1 and 8 seeds (profile_update.py)   (80)
+#   cublaslt  d2ac updates with --xla_gpu_enable_cublaslt=true (fused bias+GELU epilogues) (60)
+#   env       a. raw vs delayed env steps/s at 128, 1024 and 4096 envs                    (150)
+#   all       every step above, in this order, over several commands' worth of time
 #
-# Every part writes OUT_DIR/partN.md (what bench.py printed) and partN*.json.
-# Run the parts back to back on one machine so that the table comes from one device.
+# Every step writes OUT_DIR/STEP.md (what it printed, kept as it comes) and STEP.json.
+# Run the steps on one machine (back-to-back calls) so that the table comes from one device.
 set -u
-part=${1:?PART (1-4 or all)}; out=${2:?OUT_DIR}
+out=${1:?OUT_DIR}; shift
+[ $# -gt 0 ] || { echo "give at least one STEP (see the header)" >&2; exit 2; }
 mkdir -p "$out"
 here=$(cd "$(dirname "$0")" && pwd)
 py=${PYTHON:-python3}
 export PYTHONUNBUFFERED=1
-run() {  # run NAME TIMEOUT_S ARGS...: one bench command, its output kept as it comes
-  local name=$1 limit=$2; shift 2
-  timeout "$limit" "$@" 2>&1 | grep -v "Failed to import\|UserWarning\|warnings.warn" | tee "$out/$name.md"
+budget=${BUDGET:-560}
+start=$(date +%s)
+run() {  # run NAME CAP ARGS...: one step under min(CAP, time left), its output kept as it comes
+  local name=$1 cap=$2; shift 2
+  local left=$(( budget - ($(date +%s) - start) ))
+  local limit=$(( cap < left ? cap : left ))
+  [ "$limit" -lt 30 ] && { echo "($name skipped: ${left} s of the budget left)"; return; }
+  echo "== $name (limit ${limit} s)"
+  timeout "$limit" "$@" 2>&1 | grep --line-buffered -v "Failed to import\|UserWarning\|warnings.warn" \
+    | tee "$out/$name.md"
 }
-p1() {
-  run part1 300 $py "$here/bench.py" --gpu --only env,update,memory --json "$out/part1.json"
-  JAX_DEFAULT_MATMUL_PRECISION=highest run part1_highest 90 $py "$here/bench_update.py" --algos d2ac,dsac,sac \
-    --seeds 1 --updates 2000 --json "$out/part1_highest.json"
-  XLA_FLAGS=--xla_gpu_enable_cublaslt=true run part1_cublaslt 90 $py "$here/bench_update.py" --algos d2ac,sac \
-    --seeds 1,8 --updates 2000 --json "$out/part1_cublaslt.json"
+step() {
+  case $1 in
+    e2e4096) run e2e4096 300 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --json "$out/e2e4096.json" ;;
+    e2e160) run e2e160 220 $py "$here/bench.py" --gpu --only e2e --e2e 160x8 --json "$out/e2e160.json" ;;
+    update) run update 110 $py "$here/bench_update.py" --algos d2ac,dsac,sac --seeds 1,8 --updates 2000 \
+              --json "$out/update.json" ;;
+    highest) JAX_DEFAULT_MATMUL_PRECISION=highest run highest 50 $py "$here/bench_update.py" --algos d2ac,sac \
+               --seeds 1 --updates 2000 --json "$out/highest.json" ;;
+    paper) run paper 230 $py "$here/bench.py" --gpu --only paper,memory --paper 4096x204 --paper-seeds 8,1 \
+             --json "$out/paper.json" ;;
+    seeds) run seeds 230 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
+    profile) run profile 80 $py "$here/profile_update.py" --algo d2ac --seeds 1,8 --updates 100 \
+               --json "$out/profile.json" ;;
+    cublaslt) XLA_FLAGS=--xla_gpu_enable_cublaslt=true run cublaslt 60 $py "$here/bench_update.py" --algos d2ac \
+                --seeds 1,8 --updates 2000 --json "$out/cublaslt.json" ;;
+    env) run env 150 $py "$here/bench.py" --gpu --only env --json "$out/env.json" ;;
+    *) echo "unknown step $1 (see the header)" >&2; exit 2 ;;
+  esac
 }
-p2() { run part2 560 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --json "$out/part2.json"; }
-p3() {
-  run part3a 300 $py "$here/bench.py" --gpu --only e2e --e2e 160x8 --json "$out/part3a.json"
-  run part3b 270 $py "$here/bench.py" --gpu --only seeds --json "$out/part3b.json"
-}
-p4() { run part4 560 $py "$here/bench.py" --gpu --only paper --paper 4096x204 --paper-seeds 1,8 --json "$out/part4.json"; }
-case $part in
-  1) p1 ;; 2) p2 ;; 3) p3 ;; 4) p4 ;;
-  all) p1; p2; p3; p4 ;;
-  *) echo "PART must be 1, 2, 3, 4 or all" >&2; exit 2 ;;
-esac
+for s in "$@"; do
+  if [ "$s" = all ]; then
+    budget=100000
+    for t in e2e4096 e2e160 update highest paper seeds profile cublaslt env; do step $t; done
+  else
+    step "$s"
+  fi
+done

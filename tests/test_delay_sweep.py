@@ -38,6 +38,38 @@ def test_padded_rings_change_nothing():
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
+def test_padded_history_is_each_runs_own():
+    """Rings padded for a sweep: a run's action history is its own M newest actions, zeros before.
+
+    The learner's shift of the history (what the env will report after the
+    action is sent) agrees with the env at every step.
+    """
+    from d2ac_jax.agents.actor_critic import shift_history
+
+    inner = EpisodeWrapper(CounterEnv(), 40, 1)
+    small = DelayedEnv(inner, obs_delay="constant:2", action_delay="constant:1")
+    big = DelayedEnv(inner, obs_delay="constant:2", action_delay="constant:1", max_obs_delay=6, max_action_delay=3)
+    assert small.history_length == 3 and big.history_length == 9
+
+    def histories(env):
+        def body(s, t):
+            nxt = env.step(s, jnp.full((1,), t, jnp.float32))
+            return nxt, (s.info["action_history"], nxt.info["action_history"])
+
+        return jax.lax.scan(body, env.reset(jax.random.PRNGKey(0)), jnp.arange(1.0, 16))[1]
+
+    small_h, _ = (np.asarray(x) for x in histories(small))
+    big_h, big_next = (np.asarray(x) for x in histories(big))
+    np.testing.assert_array_equal(big_h[:, -3:], small_h)
+    np.testing.assert_array_equal(big_h[:, :-3], 0.0)
+    # After sending actions 1..t the newest three slots hold t-2, t-1, t (0 before any was sent).
+    t = np.arange(0, 15)
+    np.testing.assert_array_equal(small_h[:, :, 0], np.maximum(t[:, None] + np.arange(-2, 1)[None], 0))
+    shifted = jax.vmap(shift_history, in_axes=(0, 0, None))(
+        jnp.asarray(big_h), jnp.arange(1.0, 16)[:, None], 3)
+    np.testing.assert_array_equal(np.asarray(shifted), big_next)
+
+
 def test_pmfs_are_data_under_vmap():
     """One compiled env, two delay settings vmapped: each run sees its own constant delay."""
     env = DelayedEnv(EpisodeWrapper(CounterEnv(), 100, 1), max_obs_delay=6, max_action_delay=3)
@@ -95,6 +127,21 @@ def test_sweep_runs_settings_times_seeds(sweep):
     returns = np.asarray(sweep.evaluate(state.agent.policy_params, keys))
     # The counter's reward sums to 1 + ... + 12 over an episode, whatever the delay.
     np.testing.assert_allclose(returns, 78.0)
+
+
+def test_sac_aug_sweep_keeps_each_settings_history():
+    """sac_aug over constant:2 (M = 2) and gamma + constant:1 (M = 7) in one program."""
+    cfg = TrainConfig(env="counter", algo="sac_aug", episode_length=12, num_envs=2, hidden=(8,), batch_size=4,
+                      buffer_size=200, warmup_steps=20)
+    trainer = make_train(cfg, delays=SETTINGS)
+    np.testing.assert_array_equal(np.asarray(trainer.delay_table.history_used), [2, 7])
+    sw = make_sweep(trainer, num_seeds=1, chunk_iterations=3)
+    state = sw.run(sw.init(sw.run_keys(0)))[0]
+    np.testing.assert_array_equal(np.asarray(state.agent.history_used), [2, 7])
+    stored = np.asarray(state.buffer.data["history"])  # [runs, rows, envs, M=7, act]
+    assert stored.shape[3] == 7
+    np.testing.assert_array_equal(stored[0, :, :, :5], 0.0)
+    assert np.any(stored[0, :, :, 5:] != 0.0) and np.any(stored[1, :, :, :5] != 0.0)
 
 
 TINY = ["--env", "point", "--set", "hidden=[16,16]", "--set", "episode_length=10", "--num-envs", "2",

@@ -30,6 +30,7 @@ import optax
 from flax import struct
 
 from d2ac_jax import losses, sdr
+from d2ac_jax.delays import mask_history
 from d2ac_jax.config import AgentConfig
 from d2ac_jax.networks import CriticEnsemble, TanhGaussianPolicy, sample_tanh_gaussian
 
@@ -53,6 +54,9 @@ class AgentState:
     alpha_opt: optax.OptState
     log_alpha: jax.Array  # []
     pmf: jax.Array  # [window] delay pmf the target mixes with (data, so delays can be vmapped)
+    # [] int32: newest slots of the action history this run uses (its own max total delay; the
+    # env zeroes the older slots of a history padded for a delay sweep, and so does the learner).
+    history_used: jax.Array
     step: jax.Array  # [] int32 critic updates done
 
 
@@ -98,8 +102,12 @@ def make_agent(config: AgentConfig) -> Agent:
     def critic_input(obs, history):
         return augment(obs, history, config.critic_history)
 
-    def init(key: jax.Array, pmf: jax.Array) -> AgentState:
-        """Fresh parameters; ``pmf`` ``[window]`` is the target's delay pmf."""
+    def init(key: jax.Array, pmf: jax.Array, history_used: jax.Array | int | None = None) -> AgentState:
+        """Fresh parameters; ``pmf`` ``[window]`` is the target's delay pmf.
+
+        ``history_used``: how many of the newest history slots this run's env
+        fills (default all ``history_size``; fewer in a padded delay sweep).
+        """
         pkey, ckey = jax.random.split(key)
         obs = jnp.zeros((1, config.obs_size))
         history = jnp.zeros((1, config.history_size, config.action_size))
@@ -118,6 +126,7 @@ def make_agent(config: AgentConfig) -> Agent:
             alpha_opt=alpha_tx.init(log_alpha),
             log_alpha=log_alpha,
             pmf=jnp.asarray(pmf, jnp.float32),
+            history_used=jnp.asarray(config.history_size if history_used is None else history_used, jnp.int32),
             step=jnp.zeros((), jnp.int32),
         )
 
@@ -134,7 +143,7 @@ def make_agent(config: AgentConfig) -> Agent:
         action = batch["action"][:, 0]
         next_history = None  # d = 0 (no delay): no history is kept, BPQL is SAC on the observation
         if augmented:
-            next_history = jnp.concatenate([batch["history"][:, 0, 1:], action[:, None]], axis=1)
+            next_history = shift_history(batch["history"][:, 0], action, state.history_used)
         next_action, next_log_prob = sample_tanh_gaussian(
             key, *policy.apply(state.policy_params, actor_input(batch["next_obs"][:, 0], next_history)))
         next_q, _ = critic.apply(state.target_critic_params, batch["next_obs"][:, d], next_action)
@@ -172,7 +181,7 @@ def make_agent(config: AgentConfig) -> Agent:
         next_obs = batch["next_obs"].reshape((b * w, -1))
         next_history = None
         if augmented:  # the history after sending `action`: shift in the action
-            next_history = jnp.concatenate([batch["history"][:, :, 1:], batch["action"][:, :, None]], axis=2)
+            next_history = shift_history(batch["history"], batch["action"], state.history_used)
             next_history = next_history.reshape((b * w,) + next_history.shape[2:])
         next_policy = state.target_policy_params if spec.target_policy else state.policy_params
         next_action, next_log_prob = sample_tanh_gaussian(
@@ -273,6 +282,15 @@ def make_agent(config: AgentConfig) -> Agent:
 
     return Agent(init=init, update=update, critic_step=critic_step, actor_step=actor_step, act=act,
                  act_deterministic=act_deterministic)
+
+
+def shift_history(history: jax.Array, action: jax.Array, used: jax.Array) -> jax.Array:
+    """The env's next action history: ``history`` ``[..., M, act]`` with ``action`` ``[..., act]`` sent.
+
+    As :class:`~d2ac_jax.envs.DelayedEnv` does, only the newest ``used``
+    slots are kept and the older ones are zero.
+    """
+    return mask_history(jnp.concatenate([history[..., 1:, :], action[..., None, :]], axis=-2), used)
 
 
 def make_update(config: AgentConfig) -> Callable[[AgentState, Batch, jax.Array], tuple[AgentState, Metrics]]:

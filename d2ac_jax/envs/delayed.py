@@ -67,7 +67,9 @@ class DelayedState:
     ``info`` holds ``terminated``, ``truncated`` (flags of the observation shown,
     float32), ``obs_age`` (int32 steps since it was sent), ``action_history``
     (``[M, act_dim]`` last M actions the agent sent, oldest first, M = obs max
-    delay + action max delay), ``applied_action`` (``[act_dim]`` what the inner
+    delay + action max delay; with rings padded for a delay sweep, M is the
+    padded one and the slots older than this run's own max total delay hold
+    zeros, so each run's history is the one its own unpadded env would give), ``applied_action`` (``[act_dim]`` what the inner
     env applied at the last step) and ``steps`` (int32 agent steps).
     """
 
@@ -270,6 +272,9 @@ class DelayedEnv:
         history = state.info["action_history"]
         if history.shape[0] > 0:
             history = jnp.concatenate([history[1:], action[None]], axis=0)
+            if self._history_length is None:
+                history = delays_lib.mask_history(
+                    history, delays_lib.run_max_delay(q.obs_pmf) + delays_lib.run_max_delay(q.action_pmf))
 
         queues = DelayQueues(
             obs=obs_ring,
