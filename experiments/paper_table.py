@@ -6,12 +6,14 @@
 At the issue's minimum of 2e5 updates per run (20 env steps per update):
 
     python experiments/paper_table.py --out results/paper --time-limit 540 -- \
-        --num-envs 256 --set updates_per_step=13 --total-steps 4000000 --set log_every=256000
+        --num-envs 256 --set updates_per_step=13 --total-steps 4000000 --set log_every=256000 \
+        --eval-every 500000
 
-(16 runs per program, 4096 envs per vector step in all; 7 to 9 minutes per
-program on an H100 by the benchmark rows of docs/BENCHMARKS.md: an estimate,
-not yet a measurement). A program's checkpoints hold its replay buffers, so
-resume it on the machine that wrote them.
+(16 runs per program, 4096 envs per vector step in all. One evaluation, 16
+runs x 10 episodes vmapped, is about 1,000 vector steps, so the curves get 9
+points, not one per chunk. 7 to 9 minutes per program on an H100 by the
+benchmark rows of docs/BENCHMARKS.md: an estimate, not yet a measurement.)
+A program's checkpoints hold its replay buffers, so resume it on the machine that wrote them.
 
 Each (env, algorithm) is ONE training program: every delay setting and seed
 runs side by side (``python -m d2ac_jax.train --delays ...``), in its own run
