@@ -140,6 +140,9 @@ def brax_throughput(num_envs, upd, s):
     return sps, sps / num_envs * upd, first_epoch_end
 
 
+TRAINERS = {"ours sac": "sac", "ours d2ac (uniform)": "d2ac", "brax sac": "brax"}  # row -> --trainers name
+
+
 def section_e2e(s, out):
     """Ours first, brax last; each result is printed as soon as it is measured (a cut run keeps them)."""
     rows = []
@@ -148,6 +151,7 @@ def section_e2e(s, out):
         measure = {"ours sac": lambda: ours_throughput("sac", "none", n, upd, s, s["e2e_iters"])[:3],
                    "ours d2ac (uniform)": lambda: ours_throughput("d2ac", "uniform", n, upd, s, s["e2e_iters"])[:3],
                    "brax sac": lambda: brax_throughput(n, upd, s)}
+        measure = {who: fn for who, fn in measure.items() if TRAINERS[who] in s["trainers"]}
         for who, fn in measure.items():
             t0 = time.perf_counter()
             try:
@@ -163,13 +167,13 @@ def section_e2e(s, out):
             out.append({"section": "e2e", "num_envs": n, "updates_per_step": upd, "who": who,
                         "env_steps_per_s": sps, "updates_per_s": ups, "startup_s": start})
         base = results.get("brax sac", (None,))[0]
-        sac = results["ours sac"][0]
+        sac = results.get("ours sac", (None,))[0]
         for name in ("brax sac", "ours sac", "ours d2ac (uniform)"):
             if name not in results:
                 continue
             sps, ups, start = results[name]
             rows.append([f"{n} x {upd}", name, f"{sps:,.0f}", f"{ups:,.0f}", f"{start:.0f}",
-                         f"{sps / base:.2f}x" if base else "-", f"{sps / sac:.2f}x"])
+                         f"{sps / base:.2f}x" if base else "-", f"{sps / sac:.2f}x" if sac else "-"])
     table("c. end-to-end training throughput, hopper (steady state; start-up = init + compile + first chunk)",
           ["envs x updates/step", "trainer", "env steps/s", "updates/s", "start-up s", "vs brax sac",
            "vs our sac"], rows)
@@ -241,6 +245,7 @@ def main(argv=None):
     p.add_argument("--gpu", action="store_true", help="GPU sizes (default: CPU-small)")
     p.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated subset of {','.join(SECTIONS)}")
     p.add_argument("--e2e", metavar="ENVSxUPDATES,...", help="e2e settings, e.g. 160x8,4096x204 (to split runs)")
+    p.add_argument("--trainers", default="sac,d2ac,brax", help="e2e rows to measure: any of sac,d2ac,brax")
     p.add_argument("--seed-counts", metavar="N,N,...", help="seed counts of the seeds section, e.g. 1,4")
     p.add_argument("--paper", metavar="ENVSxUPDATES,...", help="paper-section layouts, e.g. 2560x128,4096x204")
     p.add_argument("--paper-seeds", metavar="N,N,...", help="seed counts of the paper section (gpu: 1,8)")
@@ -260,6 +265,9 @@ def main(argv=None):
             s["paper_seeds"] = [int(x) for x in args.paper_seeds.split(",")]
     except ValueError:
         p.error("--e2e and --paper take ENVSxUPDATES items (e.g. 160x8); --seed-counts and --paper-seeds integers")
+    s["trainers"] = {x.strip() for x in args.trainers.split(",") if x.strip()}
+    if not s["trainers"] or s["trainers"] - set(TRAINERS.values()):
+        p.error(f"--trainers takes a comma-separated subset of {','.join(TRAINERS.values())}")
     if args.unroll is not None:
         if args.unroll < 1:
             p.error("--unroll must be >= 1")

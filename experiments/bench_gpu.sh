@@ -7,6 +7,7 @@
 # a step with under 30 s left is skipped and says so. Steps (cap in s):
 #   e2e4096   c. end-to-end, 4096 envs x 204 updates: ours sac, ours d2ac, brax SAC      (300)
 #   e2e160    c. the same at 160 envs x 8 updates                                         (220)
+#   e2ebrax   c. 4096 x 204, ours sac and brax SAC only (when d2ac's row is already in)    (230)
 #   update    b. updates, 1 and 8 seeds, d2ac/dsac/sac, default matmul precision          (110)
 #   highest   b. d2ac and sac updates, 1 seed, JAX_DEFAULT_MATMUL_PRECISION=highest        (50)
 #   paper     f. paper-scale d2ac, 8 then 1 seed, extrapolated from 1e5 updates; e. memory (230)
@@ -39,6 +40,8 @@ run() {  # run NAME CAP ARGS...: one step under min(CAP, time left), its output 
 step() {
   case $1 in
     e2e4096) run e2e4096 300 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --json "$out/e2e4096.json" ;;
+    e2ebrax) run e2ebrax 230 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers sac,brax \
+               --json "$out/e2ebrax.json" ;;
     e2e160) run e2e160 220 $py "$here/bench.py" --gpu --only e2e --e2e 160x8 --json "$out/e2e160.json" ;;
     update) run update 110 $py "$here/bench_update.py" --algos d2ac,dsac,sac --seeds 1,8 --updates 2000 \
               --json "$out/update.json" ;;
