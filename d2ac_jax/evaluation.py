@@ -1,10 +1,14 @@
 """Deterministic-policy evaluation in the delayed (or undelayed) environment.
 
 ``make_evaluate(trainer)`` returns ``evaluate(policy_params, key,
-delay_index=0) -> returns`` with ``returns`` of shape ``[episodes]``: each episode runs in its own copy of
-the env (vmap) for at most ``episode_length + max total delay + 1`` agent
-steps, the longest an episode can last, inside one ``lax.scan``. Compile it
-once (jit, and vmap over seeds) and call it between training chunks.
+delay_index=0) -> returns`` with ``returns`` of shape ``[episodes]``: each
+episode runs in its own copy of the env (vmap) inside one ``lax.while_loop``
+that stops when every episode has ended, after at most ``episode_length +
+max total delay + 1`` agent steps (the longest an episode can last). Early in
+training, when episodes end after a few dozen steps, this skips most of the
+horizon; under a vmap over runs the loop runs until the longest has ended.
+Compile it once (jit, and vmap over seeds) and call it between training
+chunks.
 """
 
 from __future__ import annotations
@@ -40,17 +44,20 @@ def make_evaluate(trainer, episodes: int | None = None, delayed: bool = True) ->
             pmfs = (None, None)
         state = jax.vmap(lambda k: env.reset(k, *pmfs))(jax.random.split(key, episodes))
 
-        def step(carry, _):
-            state, ret, alive = carry
+        def running(carry):
+            t, _, _, alive = carry
+            return (t < horizon) & jnp.any(alive > 0)
+
+        def step(carry):
+            t, state, ret, alive = carry
             action = act(policy_params, state.obs, history=state.info["action_history"])
             state = jax.vmap(env.step)(state, action)
             ret = ret + alive * state.reward
             alive = alive * (1.0 - state.done)
-            return (state, ret, alive), None
+            return t + 1, state, ret, alive
 
-        init = (state, jnp.zeros((episodes,)), jnp.ones((episodes,)))
-        (_, returns, _), _ = jax.lax.scan(step, init, None, length=horizon)
-        return returns
+        init = (jnp.zeros((), jnp.int32), state, jnp.zeros((episodes,)), jnp.ones((episodes,)))
+        return jax.lax.while_loop(running, step, init)[2]
 
     return evaluate
 

@@ -85,6 +85,38 @@ def test_counter_reward_is_conserved(obs_delay, action_delay):
         np.testing.assert_array_equal(np.asarray(undelayed(params, jax.random.PRNGKey(0))), np.full(6, want))
 
 
+def test_early_stop_matches_full_horizon():
+    """Episodes that terminate early under delays: the loop that stops when all have ended gives
+    the returns of a rollout over the whole horizon (rewards summed while alive), also under vmap."""
+    from brax.envs.wrappers.training import EpisodeWrapper
+
+    from d2ac_jax.envs import CounterEnv, DelayedEnv, TrainingEnv
+
+    length = 20
+    cfg = TrainConfig(env="counter", episode_length=length, obs_delay="gamma", action_delay="constant:1",
+                      hidden=(8, 8), num_envs=2, buffer_size=1000, batch_size=8, warmup_steps=0, eval_episodes=4)
+    env = DelayedEnv(EpisodeWrapper(CounterEnv(terminate_at=6), length, 1), obs_delay="gamma",
+                     action_delay="constant:1")
+    trainer = make_train(cfg, env=TrainingEnv(env, 2))
+    params = _policy_params(trainer, 0)
+    key = jax.random.PRNGKey(5)
+    got = np.asarray(jax.jit(make_evaluate(trainer))(params, key))
+
+    state = jax.vmap(env.reset)(jax.random.split(key, 4))
+    ret, alive = np.zeros(4), np.ones(4)
+    for _ in range(length + env.max_obs_delay + env.max_action_delay + 1):
+        action = trainer.agent.act_deterministic(params, state.obs, history=state.info["action_history"])
+        state = jax.vmap(env.step)(state, action)
+        ret += alive * np.asarray(state.reward)
+        alive *= 1.0 - np.asarray(state.done)
+    assert not alive.any()
+    np.testing.assert_array_equal(got, ret.astype(np.float32))
+    # Terminated at inner step 6: rewards 1 + ... + 6 arrive before the terminal observation.
+    np.testing.assert_array_equal(got, 21.0)
+    both = jax.jit(jax.vmap(make_evaluate(trainer), in_axes=(None, 0)))(params, jnp.stack([key, key]))
+    np.testing.assert_array_equal(np.asarray(both), np.stack([got, got]))
+
+
 def test_counter_vmaps_over_seeds():
     trainer = _trainer(env="counter", episode_length=12, obs_delay="uniform", eval_episodes=3)
     params = jax.vmap(lambda k: trainer.agent.init(k, jnp.asarray(trainer.config.target_pmf)).policy_params)(
