@@ -5,15 +5,20 @@
 
 At the issue's minimum of 2e5 updates per run (20 env steps per update):
 
-    python experiments/paper_table.py --out results/paper --time-limit 540 -- \
+    python experiments/paper_table.py --out results/paper --time-limit 560 --min-left 500 -- \
         --num-envs 256 --set updates_per_step=13 --total-steps 4000000 --set log_every=256000 \
         --eval-every 500000
 
 (16 runs per program, 4096 envs per vector step in all. One evaluation, 16
 runs x 10 episodes vmapped, is about 1,000 vector steps, so the curves get 9
-points, not one per chunk. 7 to 9 minutes per program on an H100 by the
-benchmark rows of docs/BENCHMARKS.md: an estimate, not yet a measurement.)
-A program's checkpoints hold its replay buffers, so resume it on the machine that wrote them.
+points, not one per chunk. By the benchmark rows of docs/BENCHMARKS.md a
+program takes 6 to 9 minutes on an H100: about 200 s of env steps, 200 to
+400 s of updates (d2ac and sac_sdr, with 14-row target windows, the most)
+and 60 to 90 s of start-up; an estimate, not yet a measurement.)
+A program's checkpoints hold its replay buffers (about 1.7 GB for 16 runs),
+so resume it on the machine that wrote them; on a machine that does not keep
+them between commands, ``--min-left`` (above: 500 s of the command's 560)
+makes a command start only the programs it can finish.
 
 Each (env, algorithm) is ONE training program: every delay setting and seed
 runs side by side (``python -m d2ac_jax.train --delays ...``), in its own run
@@ -103,8 +108,14 @@ def _summary(run_dir: str) -> dict | None:
 
 
 def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: list[str],
-                 time_limit: float | None) -> bool:
-    """Trains (or resumes) every group; returns True when all have finished."""
+                 time_limit: float | None, min_left: float = 60.0) -> bool:
+    """Trains (or resumes) every group; returns True when all have finished.
+
+    A group is started (or resumed) only while at least ``min_left`` seconds
+    of ``time_limit`` remain: on a machine whose checkpoints will not
+    survive the command, set it to a program's whole duration so that no
+    program is begun that cannot finish.
+    """
     from d2ac_jax import train as train_cli
 
     started = time.time()
@@ -115,7 +126,7 @@ def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: l
         if summary and summary.get("finished"):
             continue
         remaining = None if time_limit is None else time_limit - (time.time() - started)
-        if remaining is not None and remaining < 60:
+        if remaining is not None and remaining < min_left:
             all_done = False
             continue
         if os.path.exists(os.path.join(run_dir, "checkpoints")) and os.listdir(os.path.join(run_dir, "checkpoints")):
@@ -255,6 +266,8 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=4)
     p.add_argument("--total-steps", type=int, help="env steps per run (default: the env config's)")
     p.add_argument("--time-limit", type=float, help="seconds for this invocation; resumable")
+    p.add_argument("--min-left", type=float, default=60.0,
+                   help="with --time-limit: start or resume a program only with at least this many seconds left")
     p.add_argument("--table-only", action="store_true", help="only (re)write RESULTS.md and the plots")
     p.add_argument("--quick", action="store_true", help="CPU smoke sizes (point env, d2ac and sac)")
     p.add_argument("train_args", nargs=argparse.REMAINDER, help="after --: extra python -m d2ac_jax.train flags")
@@ -278,7 +291,7 @@ def main(argv=None) -> int:
     groups = run_groups(envs, algos, delays)
     done = True
     if not args.table_only:
-        done = train_groups(groups, args.out, seeds, total, extra, args.time_limit)
+        done = train_groups(groups, args.out, seeds, total, extra, args.time_limit, args.min_left)
     results = collect(groups, args.out)
     with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
         f.write("# Final evaluation return, mean ± s.e.m. over seeds\n\n")

@@ -37,6 +37,15 @@ def test_bold_within_one_sem_of_best_and_beats_rule():
     assert m == pytest.approx(7 / 3) and s == pytest.approx(np.std([1, 2, 4], ddof=1) / math.sqrt(3))
 
 
+def test_min_left_starts_no_program_that_cannot_finish(tmp_path):
+    """With less of --time-limit left than --min-left, no program is started and the exit says 'runs left'."""
+    groups = paper_table.run_groups(["point"], ["sac"], ("constant:1",))
+    assert paper_table.train_groups(groups, str(tmp_path), 2, 100, [], time_limit=100, min_left=200) is False
+    assert os.listdir(tmp_path) == []
+    rc = paper_table.main(["--quick", "--out", str(tmp_path / "q"), "--time-limit", "30", "--min-left", "60"])
+    assert rc == 3 and not any(os.path.isdir(tmp_path / "q" / d) for d in os.listdir(tmp_path / "q"))
+
+
 def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
     out = str(tmp_path / "paper")
     # 61 s: the first program runs, the second is left for later (each needs >= 60 s of budget).
