@@ -39,7 +39,7 @@ __all__ = [
     "constant",
     "joint",
     "sample_delays",
-    "run_max_delay",
+    "joint_max_delay",
     "mask_history",
     "NAMED_PMFS",
     "SPEC_HELP",
@@ -144,9 +144,16 @@ def sample_delays(key: jax.Array, pmf: jax.Array, shape: tuple[int, ...] = ()) -
     return jnp.minimum(idx, pmf.shape[0] - 1).astype(jnp.int32)
 
 
-def run_max_delay(pmf: jax.Array) -> jax.Array:
-    """The largest delay with nonzero mass in a (zero-padded) pmf ``[L]``: an int32 scalar."""
-    return jnp.max(jnp.where(pmf > 0, jnp.arange(pmf.shape[-1]), 0), axis=-1).astype(jnp.int32)
+def joint_max_delay(obs_pmf: jax.Array, action_pmf: jax.Array) -> jax.Array:
+    """Max total delay (int32 scalar) of zero-padded obs and action pmfs ``[Lo]``, ``[La]``.
+
+    The largest delay with nonzero mass of each, summed (Proposition 1): the
+    number of action-history slots a run fills, whatever the padding.
+    """
+    def support_end(pmf):
+        return jnp.max(jnp.where(pmf > 0, jnp.arange(pmf.shape[-1]), 0), axis=-1)
+
+    return (support_end(obs_pmf) + support_end(action_pmf)).astype(jnp.int32)
 
 
 def mask_history(history: jax.Array, used: jax.Array | int) -> jax.Array:

@@ -53,7 +53,7 @@ class DelayTable:
     obs_pmf: jax.Array  # [D, max_obs_delay + 1]
     action_pmf: jax.Array  # [D, max_action_delay + 1]
     target_pmf: jax.Array  # [D, window]
-    history_used: jax.Array  # [D] int32 newest action-history slots each setting fills (its max total delay)
+    history_used: jax.Array  # [D] int32 action-history slots each setting fills (delays.joint_max_delay)
 
     def __len__(self) -> int:
         return len(self.names)
@@ -158,13 +158,16 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         raise ValueError(f"the env keeps {env.env.history_length} past actions, the agent needs "
                          f"{agent_config.history_size}")
     table_rows = [env.env.padded_pmfs(c.obs_delay, c.action_delay) for c in settings]
+    obs_pmf = jnp.stack([r[0] for r in table_rows])
+    action_pmf = jnp.stack([r[1] for r in table_rows])
     delay_table = DelayTable(
         names=tuple(f"{c.obs_delay}+{c.action_delay}" for c in settings),
-        obs_pmf=jnp.stack([r[0] for r in table_rows]),
-        action_pmf=jnp.stack([r[1] for r in table_rows]),
+        obs_pmf=obs_pmf,
+        action_pmf=action_pmf,
         target_pmf=jnp.stack([jnp.pad(jnp.asarray(c.target_pmf, jnp.float32), (0, window - c.window))
                               for c in settings]),
-        history_used=jnp.asarray([c.history_size for c in settings], jnp.int32))
+        # What the env masks its history to, from the same pmfs.
+        history_used=jax.vmap(delays_lib.joint_max_delay)(obs_pmf, action_pmf))
     n = config.num_envs
     warmup_iterations = config.warmup_iterations_for(window)
 

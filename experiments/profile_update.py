@@ -112,6 +112,10 @@ def profile(algo: str, delay: str, seeds: int, n: int, hidden, log_dir: str, top
                     for name, (t, c, op) in ranked]}
 
 
+def fmt(x, spec: str) -> str:
+    return "n/a" if x is None else format(x, spec)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--algo", default="d2ac")
@@ -132,7 +136,6 @@ def main(argv=None):
         r = profile(args.algo, args.delay, seeds, args.updates, [int(h) for h in args.hidden.split(",")], log_dir,
                     args.top)
         results.append(r)
-        fmt = lambda x, f: "n/a" if x is None else format(x, f)  # noqa: E731
         print(f"\n## {args.algo}, {args.delay} (window {r['window']}), {seeds} seed(s), {args.updates} updates")
         print(f"wall {r['wall_us_per_update']:.0f} us/update; device busy {fmt(r['busy_us_per_update'], '.0f')} us; "
               f"kernel time {fmt(r['kernel_us_per_update'], '.0f')} us; "

@@ -273,8 +273,7 @@ class DelayedEnv:
         if history.shape[0] > 0:
             history = jnp.concatenate([history[1:], action[None]], axis=0)
             if self._history_length is None:
-                history = delays_lib.mask_history(
-                    history, delays_lib.run_max_delay(q.obs_pmf) + delays_lib.run_max_delay(q.action_pmf))
+                history = delays_lib.mask_history(history, delays_lib.joint_max_delay(q.obs_pmf, q.action_pmf))
 
         queues = DelayQueues(
             obs=obs_ring,
