@@ -10,12 +10,10 @@ At the issue's minimum of 2e5 updates per run (20 env steps per update):
         --eval-every 500000
 
 (16 runs per program, 4096 envs per vector step in all. One evaluation, 16
-runs x 10 episodes vmapped, is about 1,000 vector steps, so the curves get 9
-points, not one per chunk. By the benchmark rows of docs/BENCHMARKS.md a
-program takes 6 to 9 minutes on an H100: about 200 s of env steps, 200 to
-400 s of updates (d2ac and sac_sdr, with 14-row target windows, the most)
-and 60 to 90 s of start-up; an estimate, not yet a measurement.)
-A program's checkpoints hold its replay buffers (about 1.7 GB for 16 runs),
+runs x 10 episodes vmapped, runs until the longest episode has ended, so the
+curves get 9 points, not one per chunk. How long one program takes on a GPU
+has not been measured yet; ``--min-left`` below assumes one fits in 500 s.)
+A program's checkpoints hold its replay buffers (16 x 1e6 transitions),
 so resume it on the machine that wrote them; on a machine that does not keep
 them between commands, ``--min-left`` (above: 500 s of the command's 560)
 makes a command start only the programs it can finish.
