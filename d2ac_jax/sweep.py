@@ -10,8 +10,10 @@ spans every process's devices and the same code runs unchanged.
 
 from __future__ import annotations
 
+import concurrent.futures
 import dataclasses
 import math
+import time
 import warnings
 
 import jax
@@ -87,6 +89,33 @@ class Sweep:
         if self.sharding is None:
             return shapes
         return jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=self.sharding), shapes)
+
+    def init_and_compile(self, keys: jax.Array):
+        """``(state, run_compiled, seconds)``: ``init(keys)`` and the chunk program, built side by side.
+
+        The calling thread runs ``init`` (its compilation, then the warm-up
+        scan on the device) while a worker thread lowers ``run`` from
+        :meth:`abstract_state` and compiles it. XLA releases the GIL while it
+        compiles, so the two compilations overlap where the host has a spare
+        core, and the warm-up's device time hides the rest: start-up costs
+        about the longer of the two, not their sum. ``run_compiled(state)``
+        is what ``run(state)`` would run. ``seconds`` = ``{"init": ..,
+        "compile": ..}``, each measured on its own thread (they overlap).
+        """
+        abstract = self.abstract_state(keys)  # traced here: the two threads never trace the same function
+
+        def compile_run():
+            t0 = time.perf_counter()
+            compiled = self.run.lower(abstract).compile()
+            return compiled, time.perf_counter() - t0
+
+        with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="compile-run") as pool:
+            pending = pool.submit(compile_run)
+            t0 = time.perf_counter()
+            state = jax.block_until_ready(self.init(keys))
+            init_s = time.perf_counter() - t0
+            compiled, compile_s = pending.result()
+        return state, compiled, {"init": init_s, "compile": compile_s}
 
 
 def _run_sharding(num_runs: int, devices=None) -> NamedSharding | None:

@@ -230,11 +230,14 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         write_config()  # only now: a refused resume leaves the run's config as it was
         progress_meta.update(meta["progress"])
         console.print(f"resumed from env step {step} ({ckpt.directory}/{step}) in {time.time() - t0:.1f} s")
+        t0 = time.time()
+        run = sweep.run.lower(state).compile()
+        compiled_text = f"in {time.time() - t0:.1f} s"
     else:
-        state = sweep.init(keys)
-        jax.block_until_ready(state)
+        state, run, seconds = sweep.init_and_compile(keys)
         console.print(f"initialised and warmed up ({sched.warmup_env_steps} random env steps per seed) "
-                      f"in {time.time() - t0:.1f} s")
+                      f"in {seconds['init']:.1f} s")
+        compiled_text = f"in {seconds['compile']:.1f} s, alongside the initialisation ({time.time() - t0:.1f} s for both)"
     iterations = progress_meta["iterations"]
     log = RunLog(out_dir, cfg.num_seeds, tensorboard=tensorboard,
                  purge_step=sched.env_steps(iterations) + 1 if resume else None,
@@ -244,11 +247,9 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         log.truncate_after(sched.env_steps(iterations))
         last_eval.update(_last_eval(out_dir))
 
-    t0 = time.time()
-    run = sweep.run.lower(state).compile()
     console.print(f"compiled a chunk of {sched.chunk_iterations} iterations "
                   f"({sched.chunk_iterations * cfg.num_envs} env steps, "
-                  f"{sched.updates(sched.chunk_iterations)} updates per seed) in {time.time() - t0:.1f} s")
+                  f"{sched.updates(sched.chunk_iterations)} updates per seed) {compiled_text}")
 
     wall_before = progress_meta["wall_time"] - (time.time() - started)
     saved_at = {"env_steps": ckpt.latest_step() if resume else None}

@@ -97,8 +97,12 @@ def ours_throughput(algo, delay, num_envs, upd, s, iters=None, seeds=1):
     cfg = bench_config(s, algo, delay, num_envs, upd, seeds)
     t0 = time.perf_counter()
     sweep = make_sweep(make_train(cfg), seeds, iters)
-    state = sweep.init(sweep.run_keys(cfg.seed))
-    run = sweep.run.lower(state).compile()
+    keys = sweep.run_keys(cfg.seed)
+    if s.get("sequential_start"):  # the start-up before init_and_compile, for before/after rows
+        state = jax.block_until_ready(sweep.init(keys))
+        run = sweep.run.lower(state).compile()
+    else:  # as the trainer starts: the chunk program compiles alongside init
+        state, run, _ = sweep.init_and_compile(keys)
     state, m = run(state)
     jax.block_until_ready(state)
     startup = time.perf_counter() - t0
@@ -250,9 +254,11 @@ def main(argv=None):
     p.add_argument("--paper", metavar="ENVSxUPDATES,...", help="paper-section layouts, e.g. 2560x128,4096x204")
     p.add_argument("--paper-seeds", metavar="N,N,...", help="seed counts of the paper section (gpu: 1,8)")
     p.add_argument("--unroll", type=int, help="lax.scan unroll of the update loop in training (default 1)")
+    p.add_argument("--sequential-start", action="store_true",
+                   help="our runs compile their chunk after init, not alongside it (start-up before/after)")
     p.add_argument("--json", help="write all measurements as JSON")
     args = p.parse_args(argv)
-    s = dict(SIZES["gpu" if args.gpu else "cpu"])
+    s = dict(SIZES["gpu" if args.gpu else "cpu"], sequential_start=args.sequential_start)
     try:
         if args.e2e:
             s["e2e"] = [tuple(int(x) for x in item.split("x")) for item in args.e2e.split(",")]
@@ -277,7 +283,8 @@ def main(argv=None):
     if unknown:
         p.error(f"unknown section(s) {sorted(unknown)}; choose from {','.join(SECTIONS)}")
     print(f"# d2ac-jax benchmark ({'GPU' if args.gpu else 'CPU'} sizes): {meta()}, "
-          f"update scan unroll {s['unroll']}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+          f"update scan unroll {s['unroll']}, {'sequential' if s['sequential_start'] else 'overlapped'} start-up, "
+          f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
     print(f"command: python experiments/bench.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     out = []
     for name in names:

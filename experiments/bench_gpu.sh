@@ -7,14 +7,21 @@
 # a step with under 30 s left is skipped and says so. Steps (cap in s):
 #   e2e4096   c. end-to-end, 4096 envs x 204 updates: ours sac, ours d2ac, brax SAC      (300)
 #   e2e160    c. the same at 160 envs x 8 updates                                         (220)
-#   e2ebrax   c. 4096 x 204, ours sac and brax SAC only (when d2ac's row is already in)    (230)
+#   e2ebrax   c. 4096 x 204, ours sac and brax SAC only (when d2ac's row is already in)    (260)
 #   update    b. updates, 1 and 8 seeds, d2ac/dsac/sac, default matmul precision          (110)
-#   highest   b. d2ac and sac updates, 1 seed, JAX_DEFAULT_MATMUL_PRECISION=highest        (50)
+#   highest   b. d2ac and sac updates, 1 seed, JAX_DEFAULT_MATMUL_PRECISION=highest        (90)
 #   paper     f. paper-scale d2ac, 8 then 1 seed, extrapolated from 1e5 updates; e. memory (230)
+#   memory    e. training state per seed with a 1e6-transition buffer (alone)            (60)
+#   seqstart  f. the 1-seed paper row with the chunk compiled after init, not alongside   (130)
 #   seeds     d. d2ac training with 1, 4, 16, 64 vmapped seeds                            (230)
 #   profile   where a d2ac update's device time goes, 1 and 8 seeds (profile_update.py)   (80)
 #   cublaslt  d2ac updates with --xla_gpu_enable_cublaslt=true (fused bias+GELU epilogues) (60)
+#   triton    d2ac updates with --xla_gpu_triton_gemm_any=true (elementwise ops fused into gemms) (60)
 #   env       a. raw vs delayed env steps/s at 128, 1024 and 4096 envs                    (150)
+#   cli       f. the front door itself, `python -m d2ac_jax.train --env hopper --delay uniform`
+#             (1 seed, 1e6 updates, evaluations included), timed as a process; its logs are
+#             kept in OUT_DIR/cli/, its checkpoints (too big to bring back) are not;
+#             CLI_ARGS (e.g. a toy env for a CPU check) are appended to its command    (575)
 #   all       every step above, in this order, over several commands' worth of time
 #
 # Every step writes OUT_DIR/STEP.md (what it printed, kept as it comes) and STEP.json.
@@ -40,20 +47,32 @@ run() {  # run NAME CAP ARGS...: one step under min(CAP, time left), its output 
 step() {
   case $1 in
     e2e4096) run e2e4096 300 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --json "$out/e2e4096.json" ;;
-    e2ebrax) run e2ebrax 230 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers sac,brax \
+    e2ebrax) run e2ebrax 260 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers sac,brax \
                --json "$out/e2ebrax.json" ;;
     e2e160) run e2e160 220 $py "$here/bench.py" --gpu --only e2e --e2e 160x8 --json "$out/e2e160.json" ;;
     update) run update 110 $py "$here/bench_update.py" --algos d2ac,dsac,sac --seeds 1,8 --updates 2000 \
               --json "$out/update.json" ;;
-    highest) JAX_DEFAULT_MATMUL_PRECISION=highest run highest 50 $py "$here/bench_update.py" --algos d2ac,sac \
+    highest) JAX_DEFAULT_MATMUL_PRECISION=highest run highest 90 $py "$here/bench_update.py" --algos d2ac,sac \
                --seeds 1 --updates 2000 --json "$out/highest.json" ;;
     paper) run paper 230 $py "$here/bench.py" --gpu --only paper,memory --paper 4096x204 --paper-seeds 8,1 \
              --json "$out/paper.json" ;;
+    memory) run memory 60 $py "$here/bench.py" --gpu --only memory --json "$out/memory.json" ;;
+    seqstart) run seqstart 130 $py "$here/bench.py" --gpu --only paper --paper 4096x204 --paper-seeds 1 \
+                --sequential-start --json "$out/seqstart.json" ;;
     seeds) run seeds 230 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
     profile) run profile 80 $py "$here/profile_update.py" --algo d2ac --seeds 1,8 --updates 100 \
                --json "$out/profile.json" ;;
     cublaslt) XLA_FLAGS=--xla_gpu_enable_cublaslt=true run cublaslt 60 $py "$here/bench_update.py" --algos d2ac \
                 --seeds 1,8 --updates 2000 --json "$out/cublaslt.json" ;;
+    triton) XLA_FLAGS=--xla_gpu_triton_gemm_any=true run triton 60 $py "$here/bench_update.py" --algos d2ac \
+              --seeds 1,8 --updates 2000 --json "$out/triton.json" ;;
+    cli) local t0=$(date +%s) run_dir=/tmp/d2ac_cli_run
+         rm -rf "$run_dir"
+         run cli 575 $py -m d2ac_jax.train --env hopper --delay uniform --out "$run_dir" --no-tensorboard \
+           --time-limit 555 ${CLI_ARGS:-}
+         echo "process wall time: $(( $(date +%s) - t0 )) s" | tee -a "$out/cli.md"
+         mkdir -p "$out/cli" && cp "$run_dir"/*.csv "$run_dir"/*.jsonl "$run_dir"/*.json "$run_dir"/*.yaml \
+           "$out/cli/" 2>/dev/null ;;
     env) run env 150 $py "$here/bench.py" --gpu --only env --json "$out/env.json" ;;
     *) echo "unknown step $1 (see the header)" >&2; exit 2 ;;
   esac
@@ -61,7 +80,7 @@ step() {
 for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
-    for t in e2e4096 e2e160 update highest paper seeds profile cublaslt env; do step $t; done
+    for t in e2e4096 e2e160 update highest paper seeds profile cublaslt triton seqstart env cli; do step $t; done
   else
     step "$s"
   fi

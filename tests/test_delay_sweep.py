@@ -129,6 +129,18 @@ def test_sweep_runs_settings_times_seeds(sweep):
     np.testing.assert_allclose(returns, 78.0)
 
 
+def test_init_and_compile_is_init_then_run(sweep):
+    """The chunk program compiled from abstract shapes, alongside init, runs as ``run`` does."""
+    keys = sweep.run_keys(3)
+    state, compiled, seconds = sweep.init_and_compile(keys)
+    assert set(seconds) == {"init", "compile"} and min(seconds.values()) > 0
+    reference = sweep.init(keys)
+    same = lambda a, b: all(np.array_equal(x, y, equal_nan=True)  # noqa: E731
+                            for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+    assert same(state, reference)
+    assert same(compiled(state), sweep.run(reference))
+
+
 def test_sac_aug_sweep_keeps_each_settings_history():
     """sac_aug over constant:2 (M = 2) and gamma + constant:1 (M = 7) in one program."""
     cfg = TrainConfig(env="counter", algo="sac_aug", episode_length=12, num_envs=2, hidden=(8,), batch_size=4,
