@@ -56,6 +56,9 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
 }
 
 
+TARGET_DTYPES = ("float32", "bfloat16")
+
+
 def history_lengths(spec: AlgorithmSpec, total_delay: delays_lib.DelayDistribution) -> tuple[int, int]:
     """(actor, critic) numbers of past actions in the inputs of ``spec`` under ``total_delay``."""
     lengths = {"none": 0, "max": total_delay.max_delay, "mean": int(round(total_delay.mean))}
@@ -83,6 +86,10 @@ class LearnerConfig:
     td_bound: float = 1.0
     loss_stabiliser: float = 0.1
     target_noise_clip: float = 3.0
+    # Compute dtype of the target pass (next actions and target critic on the window's next
+    # observations): "float32", or "bfloat16" to halve its activation traffic. A speed knob
+    # that changes the targets' rounding (about 3 significant digits); parameters stay float32.
+    target_dtype: str = "float32"
 
     def _validate_learner(self):
         if self.algo not in ALGORITHMS:
@@ -91,6 +98,8 @@ class LearnerConfig:
 
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f"activation: unknown {self.activation!r}; choose one of {', '.join(ACTIVATIONS)}")
+        if self.target_dtype not in TARGET_DTYPES:
+            raise ConfigError(f"target_dtype: unknown {self.target_dtype!r}; choose one of {', '.join(TARGET_DTYPES)}")
         _positive(self, "critic_lr", "policy_lr", "alpha_lr", "policy_delay", "td_bound", "target_noise_clip")
         _non_negative(self, "loss_stabiliser")
         if not self.hidden or any(h < 1 for h in self.hidden):

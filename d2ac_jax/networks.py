@@ -2,11 +2,15 @@
 
 Shapes: ``obs`` is ``[..., obs_dim]``, ``action`` ``[..., act_dim]`` in
 ``[-1, 1]``; leading batch dimensions are free.
+
+``dtype`` is the compute dtype of the dense layers (``None``: float32, as the
+parameters). Parameters stay float32 whatever it is, so a bfloat16 twin of a
+network applies the same parameters; outputs are always float32.
 """
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import flax.linen as nn
 import jax
@@ -30,13 +34,14 @@ class MLP(nn.Module):
     hidden: Sequence[int]
     out: int
     activation: str = "gelu"
+    dtype: Any = None
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         act = ACTIVATIONS[self.activation]
         for width in self.hidden:
-            x = act(nn.Dense(width)(x))
-        return nn.Dense(self.out)(x)
+            x = act(nn.Dense(width, dtype=self.dtype)(x))
+        return nn.Dense(self.out, dtype=self.dtype)(x).astype(jnp.float32)
 
 
 class TanhGaussianPolicy(nn.Module):
@@ -45,10 +50,11 @@ class TanhGaussianPolicy(nn.Module):
     action_size: int
     hidden: Sequence[int] = (256, 256, 256)
     activation: str = "gelu"
+    dtype: Any = None
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
-        out = MLP(self.hidden, 2 * self.action_size, self.activation)(obs)
+        out = MLP(self.hidden, 2 * self.action_size, self.activation, self.dtype)(obs)
         mean, log_std = jnp.split(out, 2, axis=-1)
         return mean, jnp.clip(log_std, LOG_STD_MIN, LOG_STD_MAX)
 
@@ -71,11 +77,12 @@ class _Critic(nn.Module):
     hidden: Sequence[int]
     activation: str
     distributional: bool
+    dtype: Any = None
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> tuple[jax.Array, jax.Array]:
         x = jnp.concatenate([obs, action], axis=-1)
-        out = MLP(self.hidden, 2 if self.distributional else 1, self.activation)(x)
+        out = MLP(self.hidden, 2 if self.distributional else 1, self.activation, self.dtype)(x)
         mean = out[..., 0]
         if self.distributional:
             std = jax.nn.softplus(out[..., 1]) + MIN_CRITIC_STD
@@ -96,6 +103,7 @@ class CriticEnsemble(nn.Module):
     hidden: Sequence[int] = (256, 256, 256)
     activation: str = "gelu"
     distributional: bool = True
+    dtype: Any = None
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -107,4 +115,4 @@ class CriticEnsemble(nn.Module):
             out_axes=0,
             axis_size=self.num_critics,
         )
-        return ensemble(self.hidden, self.activation, self.distributional, name="critics")(obs, action)
+        return ensemble(self.hidden, self.activation, self.distributional, self.dtype, name="critics")(obs, action)

@@ -17,6 +17,7 @@
 #   profile   where a d2ac update's device time goes, 1 and 8 seeds (profile_update.py)   (80)
 #   cublaslt  d2ac updates with --xla_gpu_enable_cublaslt=true (fused bias+GELU epilogues) (60)
 #   triton    d2ac updates with --xla_gpu_triton_gemm_any=true (elementwise ops fused into gemms) (60)
+#   bf16      d2ac updates with the target pass in bfloat16 (config target_dtype)           (60)
 #   env       a. raw vs delayed env steps/s at 128, 1024 and 4096 envs                    (150)
 #   cli       f. the front door itself, `python -m d2ac_jax.train --env hopper --delay uniform`
 #             (1 seed, 1e6 updates, evaluations included), timed as a process; its logs are
@@ -73,6 +74,8 @@ step() {
          echo "process wall time: $(( $(date +%s) - t0 )) s" | tee -a "$out/cli.md"
          mkdir -p "$out/cli" && cp "$run_dir"/*.csv "$run_dir"/*.jsonl "$run_dir"/*.json "$run_dir"/*.yaml \
            "$out/cli/" 2>/dev/null ;;
+    bf16) run bf16 60 $py "$here/bench_update.py" --algos d2ac --seeds 1,8 --updates 2000 --target-dtype bfloat16 \
+            --json "$out/bf16.json" ;;
     env) run env 150 $py "$here/bench.py" --gpu --only env --json "$out/env.json" ;;
     *) echo "unknown step $1 (see the header)" >&2; exit 2 ;;
   esac
@@ -80,7 +83,7 @@ step() {
 for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
-    for t in e2e4096 e2e160 update highest paper seeds profile cublaslt triton seqstart env cli; do step $t; done
+    for t in e2e4096 e2e160 update highest paper seeds profile cublaslt triton bf16 seqstart env cli; do step $t; done
   else
     step "$s"
   fi

@@ -34,7 +34,7 @@ def synthetic_batch(key, batch: int, window: int, obs: int, act: int) -> dict:
 
 
 def compiled_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3,
-                     unroll: int = 1):
+                     unroll: int = 1, target_dtype: str = "float32"):
     """(compiled fn, agent states, keys, compile seconds, window): ``fn(states, keys)`` runs ``n`` updates.
 
     The updates run as in training: the trainer's own loop
@@ -42,10 +42,11 @@ def compiled_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidd
     statically when ``n`` is a multiple of the policy delay), vmapped over
     seeds only when there are several, as :func:`d2ac_jax.sweep.make_sweep`
     does (a vmap turns the actor step's cond into a select that runs it on
-    every update). ``unroll``: ``lax.scan`` unroll factor of the update loop.
+    every update). ``unroll``: ``lax.scan`` unroll factor of the update loop;
+    ``target_dtype``: the config key (compute dtype of the target pass).
     """
     cfg = TrainConfig(algo=algo, obs_delay=delay, hidden=tuple(hidden), batch_size=batch, updates_per_step=n,
-                      update_unroll=unroll)
+                      update_unroll=unroll, target_dtype=target_dtype)
     agent = make_agent(cfg.agent(obs, act))
     window = cfg.window
     pmf = jnp.asarray(cfg.target_pmf, jnp.float32)
@@ -68,9 +69,10 @@ def compiled_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidd
 
 
 def time_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3, repeats=3,
-                 unroll: int = 1):
+                 unroll: int = 1, target_dtype: str = "float32"):
     """(seconds per update for all seeds together, compile seconds, window); see :func:`compiled_updates`."""
-    fn, states, keys, compile_s, window = compiled_updates(algo, delay, n, seeds, batch, hidden, obs, act, unroll)
+    fn, states, keys, compile_s, window = compiled_updates(algo, delay, n, seeds, batch, hidden, obs, act, unroll,
+                                                           target_dtype)
     states = fn(states, keys)
     jax.block_until_ready(states)
     best = float("inf")
@@ -91,24 +93,27 @@ def main():
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--hidden", default="256,256,256")
     p.add_argument("--unroll", type=int, default=1, help="lax.scan unroll factor of the update loop")
+    p.add_argument("--target-dtype", default="float32", choices=["float32", "bfloat16"],
+                   help="compute dtype of the target pass (config key target_dtype)")
     p.add_argument("--json")
     args = p.parse_args()
     dev = jax.devices()[0]
     prec = jax.config.jax_default_matmul_precision or "default"
     xla_flags = os.environ.get("XLA_FLAGS", "")
     print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}, matmul precision {prec}, "
-          f"scan unroll {args.unroll}, XLA_FLAGS={xla_flags!r}")
+          f"scan unroll {args.unroll}, target pass {args.target_dtype}, XLA_FLAGS={xla_flags!r}")
     print("| algo | delay | window | seeds | us/update (all seeds) | updates/s per seed | compile s |")
     print("|---|---|---|---|---|---|---|")
     rows = []
     for algo in args.algos.split(","):
         for seeds in map(int, args.seeds.split(",")):
             sec, comp, window = time_updates(algo, args.delay, args.updates, seeds, args.batch,
-                                             [int(h) for h in args.hidden.split(",")], unroll=args.unroll)
+                                             [int(h) for h in args.hidden.split(",")], unroll=args.unroll,
+                                             target_dtype=args.target_dtype)
             rows.append({"algo": algo, "delay": args.delay, "window": window, "seeds": seeds,
                          "us_per_update": sec * 1e6, "updates_per_s_per_seed": 1 / sec,
                          "compile_s": comp, "device": dev.device_kind, "jax": jax.__version__, "precision": prec,
-                         "unroll": args.unroll, "xla_flags": xla_flags})
+                         "unroll": args.unroll, "target_dtype": args.target_dtype, "xla_flags": xla_flags})
             print(f"| {algo} | {args.delay} | {window} | {seeds} | {sec * 1e6:.0f} | {1 / sec:,.0f} | {comp:.1f} |",
                   flush=True)
     if args.json:

@@ -257,6 +257,41 @@ def test_target_reads_next_obs_of_valid_steps_only():
     assert np.all(np.abs(target(next_obs=([0], 1.0)) - base) > 1e-6)
 
 
+@pytest.mark.parametrize("algo,window", [("d2ac", 4), ("sac", 1), ("bpql", 3)])
+def test_bfloat16_target_pass_rounds_the_same_targets(algo, window):
+    """target_dtype=bfloat16: same parameters, targets within bf16 rounding of float32's, not equal to them."""
+    rng = np.random.default_rng(13)
+    n = 8
+    batch = one_sample_batches(rng.normal(size=(n, window)), np.zeros((n, window)), np.zeros((n, window)), rng)
+    history = {"history_size": window - 1, "actor_history": window - 1} if algo == "bpql" else {}
+    if history:
+        batch["history"] = jnp.asarray(rng.uniform(-1, 1, (n, 1, window, window - 1, ACT)), jnp.float32)
+    targets = {}
+    for dtype in ("float32", "bfloat16"):
+        agent = make_agent(agent_config(algo, target_dtype=dtype, **history))
+        state = jax.jit(agent.init)(jax.random.key(1), jnp.full((window,), 1.0 / window))
+        # Larger weights than the init's, so that targets are O(1-10) and rounding shows.
+        state = state.replace(target_critic_params=jax.tree.map(lambda x: 3.0 * x, state.target_critic_params))
+        step = jax.jit(jax.vmap(agent.critic_step, in_axes=(None, 0, None)))
+        new_state, metrics = step(state, batch, jax.random.key(14))
+        assert jax.tree.structure(state) == jax.tree.structure(targets.get("state", state))
+        assert all(x.dtype == jnp.float32 for x in jax.tree.leaves(new_state.critic_params))
+        targets["state"] = state
+        targets[dtype] = np.asarray(metrics["target_mean"])
+    f32, bf16 = targets["float32"], targets["bfloat16"]
+    assert bf16.dtype == np.float32 and np.all(np.isfinite(bf16))
+    scale = np.max(np.abs(f32))
+    assert scale > 0.1
+    # bf16 keeps 8 significant bits; through 3-4 layers the error stays at a few of them.
+    np.testing.assert_allclose(bf16, f32, atol=0.05 * scale)
+    assert np.max(np.abs(bf16 - f32)) > 0  # the knob does change the computation
+
+
+def test_target_dtype_is_checked():
+    with pytest.raises(ValueError, match="target_dtype"):
+        agent_config("d2ac", target_dtype="float16")
+
+
 def test_window_must_match_pmf():
     _, agent, state, _ = critic_setup("d2ac", 4)
     rng = np.random.default_rng(0)

@@ -81,6 +81,10 @@ def make_agent(config: AgentConfig) -> Agent:
     spec = config.spec
     policy = TanhGaussianPolicy(config.action_size, config.hidden, config.activation)
     critic = CriticEnsemble(spec.num_critics, config.hidden, config.activation, spec.distributional)
+    # The target pass's networks: the same modules (and parameters) at config.target_dtype.
+    low = None if config.target_dtype == "float32" else jnp.dtype(config.target_dtype)
+    target_pass_policy = TanhGaussianPolicy(config.action_size, config.hidden, config.activation, low)
+    target_pass_critic = CriticEnsemble(spec.num_critics, config.hidden, config.activation, spec.distributional, low)
     policy_tx = optax.adam(config.policy_lr)
     critic_tx = optax.adam(config.critic_lr)
     alpha_tx = optax.adam(config.alpha_lr)
@@ -145,8 +149,8 @@ def make_agent(config: AgentConfig) -> Agent:
         if augmented:
             next_history = shift_history(batch["history"][:, 0], action, state.history_used)
         next_action, next_log_prob = sample_tanh_gaussian(
-            key, *policy.apply(state.policy_params, actor_input(batch["next_obs"][:, 0], next_history)))
-        next_q, _ = critic.apply(state.target_critic_params, batch["next_obs"][:, d], next_action)
+            key, *target_pass_policy.apply(state.policy_params, actor_input(batch["next_obs"][:, 0], next_history)))
+        next_q, _ = target_pass_critic.apply(state.target_critic_params, batch["next_obs"][:, d], next_action)
         next_value = jnp.min(next_q, axis=0) - alpha * next_log_prob
         target = batch["reward"][:, d] + config.gamma * (1.0 - batch["terminal"][:, d]) * next_value
         valid = jnp.prod(1.0 - batch["episode_end"][:, :d], axis=1)
@@ -185,9 +189,9 @@ def make_agent(config: AgentConfig) -> Agent:
             next_history = next_history.reshape((b * w,) + next_history.shape[2:])
         next_policy = state.target_policy_params if spec.target_policy else state.policy_params
         next_action, next_log_prob = sample_tanh_gaussian(
-            act_key, *policy.apply(next_policy, actor_input(next_obs, next_history)))
-        next_mean, next_std = critic.apply(state.target_critic_params, critic_input(next_obs, next_history),
-                                           next_action)
+            act_key, *target_pass_policy.apply(next_policy, actor_input(next_obs, next_history)))
+        next_mean, next_std = target_pass_critic.apply(state.target_critic_params,
+                                                  critic_input(next_obs, next_history), next_action)
         if spec.distributional:
             noise = jnp.clip(jax.random.normal(noise_key, next_mean.shape), -config.target_noise_clip,
                              config.target_noise_clip)
