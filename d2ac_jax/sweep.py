@@ -93,21 +93,26 @@ class Sweep:
     def init_and_compile(self, keys: jax.Array):
         """``(state, run_compiled, seconds)``: ``init(keys)`` and the chunk program, built side by side.
 
-        The calling thread runs ``init`` (its compilation, then the warm-up
-        scan on the device) while a worker thread lowers ``run`` from
-        :meth:`abstract_state` and compiles it. XLA releases the GIL while it
-        compiles, so the two compilations overlap where the host has a spare
-        core, and the warm-up's device time hides the rest: start-up costs
-        about the longer of the two, not their sum. ``run_compiled(state)``
-        is what ``run(state)`` would run. ``seconds`` = ``{"init": ..,
-        "compile": ..}``, each measured on its own thread (they overlap).
+        ``run`` is lowered here, from :meth:`abstract_state`, so it sees this
+        thread's JAX settings (context managers such as
+        ``jax.default_matmul_precision`` are thread-local). A worker thread
+        then compiles it while this thread compiles and runs ``init``. XLA
+        releases the GIL while it compiles, so where the host has a spare
+        core the two compilations overlap and start-up costs about the longer
+        of them, not their sum. ``run_compiled(state)`` is what
+        ``run(state)`` would run. ``seconds`` = ``{"init": .., "compile":
+        ..}``; compile counts the lowering too, and the two overlap.
+
+        An error (or KeyboardInterrupt) in ``init`` surfaces only once the
+        worker's compilation has finished: a thread cannot be stopped mid-compile.
         """
-        abstract = self.abstract_state(keys)  # traced here: the two threads never trace the same function
+        t0 = time.perf_counter()
+        lowered = self.run.lower(self.abstract_state(keys))
+        lower_s = time.perf_counter() - t0
 
         def compile_run():
             t0 = time.perf_counter()
-            compiled = self.run.lower(abstract).compile()
-            return compiled, time.perf_counter() - t0
+            return lowered.compile(), time.perf_counter() - t0
 
         with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="compile-run") as pool:
             pending = pool.submit(compile_run)
@@ -115,7 +120,7 @@ class Sweep:
             state = jax.block_until_ready(self.init(keys))
             init_s = time.perf_counter() - t0
             compiled, compile_s = pending.result()
-        return state, compiled, {"init": init_s, "compile": compile_s}
+        return state, compiled, {"init": init_s, "compile": lower_s + compile_s}
 
 
 def _run_sharding(num_runs: int, devices=None) -> NamedSharding | None:

@@ -98,7 +98,7 @@ def ours_throughput(algo, delay, num_envs, upd, s, iters=None, seeds=1):
     t0 = time.perf_counter()
     sweep = make_sweep(make_train(cfg), seeds, iters)
     keys = sweep.run_keys(cfg.seed)
-    if s.get("sequential_start"):  # the start-up before init_and_compile, for before/after rows
+    if s.get("sequential_start"):  # the CLI's start-up before init_and_compile: init done, then the chunk compiled
         state = jax.block_until_ready(sweep.init(keys))
         run = sweep.run.lower(state).compile()
     else:  # as the trainer starts: the chunk program compiles alongside init
@@ -255,7 +255,8 @@ def main(argv=None):
     p.add_argument("--paper-seeds", metavar="N,N,...", help="seed counts of the paper section (gpu: 1,8)")
     p.add_argument("--unroll", type=int, help="lax.scan unroll of the update loop in training (default 1)")
     p.add_argument("--sequential-start", action="store_true",
-                   help="our runs compile their chunk after init, not alongside it (start-up before/after)")
+                   help="our runs compile their chunk after init has finished, not alongside it, as the CLI "
+                        "did before Sweep.init_and_compile (start-up before/after)")
     p.add_argument("--json", help="write all measurements as JSON")
     args = p.parse_args(argv)
     s = dict(SIZES["gpu" if args.gpu else "cpu"], sequential_start=args.sequential_start)

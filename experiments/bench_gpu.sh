@@ -7,12 +7,15 @@
 # a step with under 30 s left is skipped and says so. Steps (cap in s):
 #   e2e4096   c. end-to-end, 4096 envs x 204 updates: ours sac, ours d2ac, brax SAC      (300)
 #   e2e160    c. the same at 160 envs x 8 updates                                         (220)
-#   e2ebrax   c. 4096 x 204, ours sac and brax SAC only (when d2ac's row is already in)    (260)
+#   e2ebrax   c. 4096 x 204, ours sac and brax SAC only (when d2ac's row is already in)    (290)
 #   update    b. updates, 1 and 8 seeds, d2ac/dsac/sac, default matmul precision          (110)
+#   d2acbase  b. d2ac updates alone, 1 and 8 seeds: the same-call baseline of the variants (60)
 #   highest   b. d2ac and sac updates, 1 seed, JAX_DEFAULT_MATMUL_PRECISION=highest        (90)
 #   paper     f. paper-scale d2ac, 8 then 1 seed, extrapolated from 1e5 updates; e. memory (230)
-#   memory    e. training state per seed with a 1e6-transition buffer (alone)            (60)
-#   seqstart  f. the 1-seed paper row with the chunk compiled after init, not alongside   (130)
+#   memory    e. training state per seed with a 1e6-transition buffer (alone: its process
+#             peak is of this step only)                                                 (60)
+#   seqstart  f. the 1-seed paper row, its chunk compiled after init, not alongside       (170)
+#   paper1    f. the 1-seed paper row as the trainer starts (run right after seqstart)    (170)
 #   seeds     d. d2ac training with 1, 4, 16, 64 vmapped seeds                            (230)
 #   profile   where a d2ac update's device time goes, 1 and 8 seeds (profile_update.py)   (80)
 #   cublaslt  d2ac updates with --xla_gpu_enable_cublaslt=true (fused bias+GELU epilogues) (60)
@@ -24,6 +27,9 @@
 #             kept in OUT_DIR/cli/, its checkpoints (too big to bring back) are not;
 #             CLI_ARGS (e.g. a toy env for a CPU check) are appended to its command    (575)
 #   all       every step above, in this order, over several commands' worth of time
+#
+# A step skipped or cut by its time limit says so in OUT_DIR/STEP.md; the exit status of
+# its command is the last line there ("exit status N"; 124 = cut by the limit).
 #
 # Every step writes OUT_DIR/STEP.md (what it printed, kept as it comes) and STEP.json.
 # Run the steps on one machine (back-to-back calls) so that the table comes from one device.
@@ -40,17 +46,25 @@ run() {  # run NAME CAP ARGS...: one step under min(CAP, time left), its output 
   local name=$1 cap=$2; shift 2
   local left=$(( budget - ($(date +%s) - start) ))
   local limit=$(( cap < left ? cap : left ))
-  [ "$limit" -lt 30 ] && { echo "($name skipped: ${left} s of the budget left)"; return; }
+  if [ "$limit" -lt 30 ]; then
+    echo "($name skipped: ${left} s of the budget left)" | tee "$out/$name.md"
+    return 3
+  fi
   echo "== $name (limit ${limit} s)"
   timeout "$limit" "$@" 2>&1 | grep --line-buffered -v "Failed to import\|UserWarning\|warnings.warn" \
     | tee "$out/$name.md"
+  local status=${PIPESTATUS[0]}
+  echo "exit status $status" | tee -a "$out/$name.md"
+  return "$status"
 }
 step() {
   case $1 in
     e2e4096) run e2e4096 300 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --json "$out/e2e4096.json" ;;
-    e2ebrax) run e2ebrax 260 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers sac,brax \
+    e2ebrax) run e2ebrax 290 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers sac,brax \
                --json "$out/e2ebrax.json" ;;
     e2e160) run e2e160 220 $py "$here/bench.py" --gpu --only e2e --e2e 160x8 --json "$out/e2e160.json" ;;
+    d2acbase) run d2acbase 60 $py "$here/bench_update.py" --algos d2ac --seeds 1,8 --updates 2000 \
+                --json "$out/d2acbase.json" ;;
     update) run update 110 $py "$here/bench_update.py" --algos d2ac,dsac,sac --seeds 1,8 --updates 2000 \
               --json "$out/update.json" ;;
     highest) JAX_DEFAULT_MATMUL_PRECISION=highest run highest 90 $py "$here/bench_update.py" --algos d2ac,sac \
@@ -58,8 +72,10 @@ step() {
     paper) run paper 230 $py "$here/bench.py" --gpu --only paper,memory --paper 4096x204 --paper-seeds 8,1 \
              --json "$out/paper.json" ;;
     memory) run memory 60 $py "$here/bench.py" --gpu --only memory --json "$out/memory.json" ;;
-    seqstart) run seqstart 130 $py "$here/bench.py" --gpu --only paper --paper 4096x204 --paper-seeds 1 \
+    seqstart) run seqstart 170 $py "$here/bench.py" --gpu --only paper --paper 4096x204 --paper-seeds 1 \
                 --sequential-start --json "$out/seqstart.json" ;;
+    paper1) run paper1 170 $py "$here/bench.py" --gpu --only paper --paper 4096x204 --paper-seeds 1 \
+              --json "$out/paper1.json" ;;
     seeds) run seeds 230 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
     profile) run profile 80 $py "$here/profile_update.py" --algo d2ac --seeds 1,8 --updates 100 \
                --json "$out/profile.json" ;;
@@ -67,11 +83,15 @@ step() {
                 --seeds 1,8 --updates 2000 --json "$out/cublaslt.json" ;;
     triton) XLA_FLAGS=--xla_gpu_triton_gemm_any=true run triton 60 $py "$here/bench_update.py" --algos d2ac \
               --seeds 1,8 --updates 2000 --json "$out/triton.json" ;;
-    cli) local t0=$(date +%s) run_dir=/tmp/d2ac_cli_run
+    cli) local t0 run_dir=/tmp/d2ac_cli_run extra status
+         read -ra extra <<<"${CLI_ARGS:-}"
          rm -rf "$run_dir"
+         t0=$(date +%s)
          run cli 575 $py -m d2ac_jax.train --env hopper --delay uniform --out "$run_dir" --no-tensorboard \
-           --time-limit 555 ${CLI_ARGS:-}
-         echo "process wall time: $(( $(date +%s) - t0 )) s" | tee -a "$out/cli.md"
+           --time-limit 555 "${extra[@]}"
+         status=$?
+         [ "$status" -eq 3 ] && return  # skipped: no run to report
+         echo "process wall time: $(( $(date +%s) - t0 )) s (exit status $status)" | tee -a "$out/cli.md"
          mkdir -p "$out/cli" && cp "$run_dir"/*.csv "$run_dir"/*.jsonl "$run_dir"/*.json "$run_dir"/*.yaml \
            "$out/cli/" 2>/dev/null ;;
     bf16) run bf16 60 $py "$here/bench_update.py" --algos d2ac --seeds 1,8 --updates 2000 --target-dtype bfloat16 \
@@ -83,7 +103,8 @@ step() {
 for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
-    for t in e2e4096 e2e160 update highest paper seeds profile cublaslt triton bf16 seqstart env cli; do step $t; done
+    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile cublaslt \
+             triton bf16 env cli; do step $t; done
   else
     step "$s"
   fi
