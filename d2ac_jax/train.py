@@ -59,7 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     p.add_argument("--out", help="run directory (default: runs/<env>_<algo>_<delay>_<time>)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
-    p.add_argument("--eval-every", type=int, help="env steps between evaluations")
+    p.add_argument("--eval-every", type=int,
+                   help="env steps between evaluations (at the first chunk end at least that many steps on)")
     p.add_argument("--checkpoint-every", type=int, help="env steps between checkpoints")
     p.add_argument("--time-limit", type=float, metavar="SECONDS",
                    help="save a checkpoint and stop (resumable) before this much wall time has passed")
