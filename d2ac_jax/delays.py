@@ -41,6 +41,7 @@ __all__ = [
     "sample_delays",
     "joint_max_delay",
     "mask_history",
+    "shift_history",
     "NAMED_PMFS",
     "SPEC_HELP",
 ]
@@ -165,8 +166,23 @@ def mask_history(history: jax.Array, used: jax.Array | int) -> jax.Array:
     (a zero input adds nothing to the first layer).
     """
     m = history.shape[-2]
+    if isinstance(used, int) and used >= m:  # known statically to keep every slot
+        return history
     keep = jnp.arange(m) >= m - used
     return jnp.where(keep[:, None], history, jnp.zeros((), history.dtype))
+
+
+def shift_history(history: jax.Array, action: jax.Array, used: jax.Array | int) -> jax.Array:
+    """The next action history, once ``action`` ``[..., act_dim]`` is sent.
+
+    ``history`` is ``[..., M, act_dim]``, oldest first.
+
+    The oldest slot drops out, ``action`` becomes the newest, and only the
+    newest ``used`` slots are kept (:func:`mask_history`). The env reports
+    this history and the learner rebuilds it for its targets, both through
+    this function.
+    """
+    return mask_history(jnp.concatenate([history[..., 1:, :], action[..., None, :]], axis=-2), used)
 
 
 def _validated_pmf(pmf) -> np.ndarray:

@@ -57,14 +57,17 @@ run() {  # run NAME CAP ARGS...: one step under min(CAP, time left), its output 
   echo "exit status $status" | tee -a "$out/$name.md"
   return "$status"
 }
+d2ac_updates() {  # d2ac_updates NAME [ARGS...]: d2ac updates, 1 and 8 seeds, under the caller's env (cap 60 s)
+  local name=$1; shift
+  run "$name" 60 $py "$here/bench_update.py" --algos d2ac --seeds 1,8 --updates 2000 --json "$out/$name.json" "$@"
+}
 step() {
   case $1 in
     e2e4096) run e2e4096 300 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --json "$out/e2e4096.json" ;;
     e2ebrax) run e2ebrax 290 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers sac,brax \
                --json "$out/e2ebrax.json" ;;
     e2e160) run e2e160 220 $py "$here/bench.py" --gpu --only e2e --e2e 160x8 --json "$out/e2e160.json" ;;
-    d2acbase) run d2acbase 60 $py "$here/bench_update.py" --algos d2ac --seeds 1,8 --updates 2000 \
-                --json "$out/d2acbase.json" ;;
+    d2acbase) d2ac_updates d2acbase ;;
     update) run update 110 $py "$here/bench_update.py" --algos d2ac,dsac,sac --seeds 1,8 --updates 2000 \
               --json "$out/update.json" ;;
     highest) JAX_DEFAULT_MATMUL_PRECISION=highest run highest 90 $py "$here/bench_update.py" --algos d2ac,sac \
@@ -79,10 +82,8 @@ step() {
     seeds) run seeds 230 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
     profile) run profile 80 $py "$here/profile_update.py" --algo d2ac --seeds 1,8 --updates 100 \
                --json "$out/profile.json" ;;
-    cublaslt) XLA_FLAGS=--xla_gpu_enable_cublaslt=true run cublaslt 60 $py "$here/bench_update.py" --algos d2ac \
-                --seeds 1,8 --updates 2000 --json "$out/cublaslt.json" ;;
-    triton) XLA_FLAGS=--xla_gpu_triton_gemm_any=true run triton 60 $py "$here/bench_update.py" --algos d2ac \
-              --seeds 1,8 --updates 2000 --json "$out/triton.json" ;;
+    cublaslt) XLA_FLAGS=--xla_gpu_enable_cublaslt=true d2ac_updates cublaslt ;;
+    triton) XLA_FLAGS=--xla_gpu_triton_gemm_any=true d2ac_updates triton ;;
     cli) local t0 run_dir=/tmp/d2ac_cli_run extra status
          read -ra extra <<<"${CLI_ARGS:-}"
          rm -rf "$run_dir"
@@ -94,8 +95,7 @@ step() {
          echo "process wall time: $(( $(date +%s) - t0 )) s (exit status $status)" | tee -a "$out/cli.md"
          mkdir -p "$out/cli" && cp "$run_dir"/*.csv "$run_dir"/*.jsonl "$run_dir"/*.json "$run_dir"/*.yaml \
            "$out/cli/" 2>/dev/null ;;
-    bf16) run bf16 60 $py "$here/bench_update.py" --algos d2ac --seeds 1,8 --updates 2000 --target-dtype bfloat16 \
-            --json "$out/bf16.json" ;;
+    bf16) d2ac_updates bf16 --target-dtype bfloat16 ;;
     env) run env 150 $py "$here/bench.py" --gpu --only env --json "$out/env.json" ;;
     *) echo "unknown step $1 (see the header)" >&2; exit 2 ;;
   esac

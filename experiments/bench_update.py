@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from d2ac_jax.agents import make_agent
-from d2ac_jax.config import ALGORITHMS, TrainConfig
+from d2ac_jax.config import ALGORITHMS, TARGET_DTYPES, TrainConfig
 from d2ac_jax.trainer import make_update_loop
 
 
@@ -93,7 +93,7 @@ def main():
     p.add_argument("--batch", type=int, default=256)
     p.add_argument("--hidden", default="256,256,256")
     p.add_argument("--unroll", type=int, default=1, help="lax.scan unroll factor of the update loop")
-    p.add_argument("--target-dtype", default="float32", choices=["float32", "bfloat16"],
+    p.add_argument("--target-dtype", default="float32", choices=TARGET_DTYPES,
                    help="compute dtype of the target pass (config key target_dtype)")
     p.add_argument("--json")
     args = p.parse_args()

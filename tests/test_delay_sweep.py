@@ -44,7 +44,7 @@ def test_padded_history_is_each_runs_own():
     The learner's shift of the history (what the env will report after the
     action is sent) agrees with the env at every step.
     """
-    from d2ac_jax.agents.actor_critic import shift_history
+    from d2ac_jax.delays import shift_history
 
     inner = EpisodeWrapper(CounterEnv(), 40, 1)
     small = DelayedEnv(inner, obs_delay="constant:2", action_delay="constant:1")

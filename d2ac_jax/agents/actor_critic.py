@@ -30,7 +30,7 @@ import optax
 from flax import struct
 
 from d2ac_jax import losses, sdr
-from d2ac_jax.delays import mask_history
+from d2ac_jax.delays import shift_history
 from d2ac_jax.config import AgentConfig
 from d2ac_jax.networks import CriticEnsemble, TanhGaussianPolicy, sample_tanh_gaussian
 
@@ -286,15 +286,6 @@ def make_agent(config: AgentConfig) -> Agent:
 
     return Agent(init=init, update=update, critic_step=critic_step, actor_step=actor_step, act=act,
                  act_deterministic=act_deterministic)
-
-
-def shift_history(history: jax.Array, action: jax.Array, used: jax.Array) -> jax.Array:
-    """The env's next action history: ``history`` ``[..., M, act]`` with ``action`` ``[..., act]`` sent.
-
-    As :class:`~d2ac_jax.envs.DelayedEnv` does, only the newest ``used``
-    slots are kept and the older ones are zero.
-    """
-    return mask_history(jnp.concatenate([history[..., 1:, :], action[..., None, :]], axis=-2), used)
 
 
 def make_update(config: AgentConfig) -> Callable[[AgentState, Batch, jax.Array], tuple[AgentState, Metrics]]:

@@ -69,8 +69,9 @@ class DelayedState:
     (``[M, act_dim]`` last M actions the agent sent, oldest first, M = obs max
     delay + action max delay; with rings padded for a delay sweep, M is the
     padded one and the slots older than this run's own max total delay hold
-    zeros, so each run's history is the one its own unpadded env would give), ``applied_action`` (``[act_dim]`` what the inner
-    env applied at the last step) and ``steps`` (int32 agent steps).
+    zeros, so each run's history is the one its own unpadded env would give),
+    ``applied_action`` (``[act_dim]`` what the inner env applied at the last
+    step) and ``steps`` (int32 agent steps).
     """
 
     inner: State
@@ -271,9 +272,10 @@ class DelayedEnv:
         shown_truncated = truncated[shown]
         history = state.info["action_history"]
         if history.shape[0] > 0:
-            history = jnp.concatenate([history[1:], action[None]], axis=0)
-            if self._history_length is None:
-                history = delays_lib.mask_history(history, delays_lib.joint_max_delay(q.obs_pmf, q.action_pmf))
+            # Rings padded for a delay sweep: the run fills only its own max total delay's slots.
+            used = (delays_lib.joint_max_delay(q.obs_pmf, q.action_pmf) if self._history_length is None
+                    else history.shape[0])
+            history = delays_lib.shift_history(history, action, used)
 
         queues = DelayQueues(
             obs=obs_ring,
