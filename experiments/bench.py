@@ -155,7 +155,8 @@ def section_e2e(s, out):
         measure = {"ours sac": lambda: ours_throughput("sac", "none", n, upd, s, s["e2e_iters"])[:3],
                    "ours d2ac (uniform)": lambda: ours_throughput("d2ac", "uniform", n, upd, s, s["e2e_iters"])[:3],
                    "brax sac": lambda: brax_throughput(n, upd, s)}
-        measure = {who: fn for who, fn in measure.items() if TRAINERS[who] in s["trainers"]}
+        by_name = {TRAINERS[who]: (who, fn) for who, fn in measure.items()}
+        measure = dict(by_name[name] for name in s["trainers"])  # in --trainers order: a cut run keeps the first
         for who, fn in measure.items():
             t0 = time.perf_counter()
             try:
@@ -249,7 +250,7 @@ def main(argv=None):
     p.add_argument("--gpu", action="store_true", help="GPU sizes (default: CPU-small)")
     p.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated subset of {','.join(SECTIONS)}")
     p.add_argument("--e2e", metavar="ENVSxUPDATES,...", help="e2e settings, e.g. 160x8,4096x204 (to split runs)")
-    p.add_argument("--trainers", default="sac,d2ac,brax", help="e2e rows to measure: any of sac,d2ac,brax")
+    p.add_argument("--trainers", default="sac,d2ac,brax", help="e2e rows to measure, in this order: any of sac,d2ac,brax")
     p.add_argument("--seed-counts", metavar="N,N,...", help="seed counts of the seeds section, e.g. 1,4")
     p.add_argument("--paper", metavar="ENVSxUPDATES,...", help="paper-section layouts, e.g. 2560x128,4096x204")
     p.add_argument("--paper-seeds", metavar="N,N,...", help="seed counts of the paper section (gpu: 1,8)")
@@ -272,8 +273,8 @@ def main(argv=None):
             s["paper_seeds"] = [int(x) for x in args.paper_seeds.split(",")]
     except ValueError:
         p.error("--e2e and --paper take ENVSxUPDATES items (e.g. 160x8); --seed-counts and --paper-seeds integers")
-    s["trainers"] = {x.strip() for x in args.trainers.split(",") if x.strip()}
-    if not s["trainers"] or s["trainers"] - set(TRAINERS.values()):
+    s["trainers"] = list(dict.fromkeys(x.strip() for x in args.trainers.split(",") if x.strip()))
+    if not s["trainers"] or set(s["trainers"]) - set(TRAINERS.values()):
         p.error(f"--trainers takes a comma-separated subset of {','.join(TRAINERS.values())}")
     if args.unroll is not None:
         if args.unroll < 1:
