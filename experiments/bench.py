@@ -148,7 +148,7 @@ TRAINERS = {"ours sac": "sac", "ours d2ac (uniform)": "d2ac", "brax sac": "brax"
 
 
 def section_e2e(s, out):
-    """Ours first, brax last; each result is printed as soon as it is measured (a cut run keeps them)."""
+    """Rows in ``--trainers`` order, each printed as soon as it is measured (a cut run keeps them)."""
     rows = []
     for n, upd in s["e2e"]:
         results = {}

@@ -21,6 +21,7 @@
 #   cublaslt  d2ac updates with --xla_gpu_enable_cublaslt=true (fused bias+GELU epilogues) (60)
 #   triton    d2ac updates with --xla_gpu_triton_gemm_any=true (elementwise ops fused into gemms) (60)
 #   bf16      d2ac updates with the target pass in bfloat16 (config target_dtype)           (60)
+#   ltbf16    cublaslt and bf16 together                                                  (60)
 #   env       a. raw vs delayed env steps/s at 128, 1024 and 4096 envs                    (150)
 #   cli       f. the front door itself, `python -m d2ac_jax.train --env hopper --delay uniform`
 #             (1 seed, 1e6 updates, evaluations included), timed as a process; its logs are
@@ -97,6 +98,7 @@ step() {
          mkdir -p "$out/cli" && cp "$run_dir"/*.csv "$run_dir"/*.jsonl "$run_dir"/*.json "$run_dir"/*.yaml \
            "$out/cli/" 2>/dev/null ;;
     bf16) d2ac_updates bf16 --target-dtype bfloat16 ;;
+    ltbf16) XLA_FLAGS=--xla_gpu_enable_cublaslt=true d2ac_updates ltbf16 --target-dtype bfloat16 ;;
     env) run env 150 $py "$here/bench.py" --gpu --only env --json "$out/env.json" ;;
     *) echo "unknown step $1 (see the header)" >&2; exit 2 ;;
   esac
@@ -105,7 +107,7 @@ for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
     for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile cublaslt \
-             triton bf16 env cli; do step $t; done
+             triton bf16 ltbf16 env cli; do step $t; done
   else
     step "$s"
   fi
