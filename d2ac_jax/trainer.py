@@ -105,10 +105,14 @@ def make_update_loop(agent: Agent, config: TrainConfig) -> Callable:
     grouped = config.updates_per_step % policy_delay == 0
 
     def update_many(agent_state: AgentState, sample: Callable[[jax.Array], dict], key: jax.Array):
+        def sample_batch(k):
+            with jax.named_scope("sample_batch"):  # so profiles attribute device time per phase
+                return sample(k)
+
         if not grouped:
             def one(s, k):
                 sample_key, step_key = jax.random.split(k)
-                return agent.update(s, sample(sample_key), step_key)
+                return agent.update(s, sample_batch(sample_key), step_key)
 
             return jax.lax.scan(one, agent_state, jax.random.split(key, config.updates_per_step),
                                 unroll=config.update_unroll)
@@ -117,7 +121,7 @@ def make_update_loop(agent: Agent, config: TrainConfig) -> Callable:
             keys = jax.random.split(k, 2 * policy_delay + 1)
             critic_metrics = []
             for i in range(policy_delay):
-                batch = sample(keys[2 * i])
+                batch = sample_batch(keys[2 * i])
                 s, m = agent.critic_step(s, batch, keys[2 * i + 1])
                 critic_metrics.append(m)
             s, actor_metrics = agent.actor_step(s, batch, keys[-1])
@@ -172,8 +176,10 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
     warmup_iterations = config.warmup_iterations_for(window)
 
     def env_step(state: TrainState, action: jax.Array) -> tuple[TrainState, dict]:
-        next_env = env.step(state.env, action)
-        buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env, augmented))
+        with jax.named_scope("env_step"):  # scopes: profiles attribute device time per phase
+            next_env = env.step(state.env, action)
+        with jax.named_scope("buffer_insert"):
+            buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env, augmented))
         ret = state.episode_return + next_env.reward
         length = state.episode_length + 1
         done = next_env.done > 0

@@ -5,11 +5,20 @@ batch (as ``bench_update.py`` times it), runs it once to warm up, then once
 under ``jax.profiler`` and reads the device events of the trace back
 (``trace.json.gz``). It prints, per update: wall time, device busy time (the
 union of kernel intervals, so gaps are launch or host overhead), kernel
-count, XLA's own FLOP and byte counts of one update, and the kernels that take
-the most time with the HLO op each came from.
+count, XLA's own FLOP and byte counts of one update, the kernel time of each
+phase of the update and the kernels that take the most time with the HLO op
+each came from.
+
+Phases are the ``jax.named_scope`` names the learner puts on its code
+(:data:`PHASES`): a kernel's HLO instruction is looked up in the optimized HLO
+of the compiled loop, and the instruction's ``op_name`` metadata names its
+phase (:func:`phase_of_instructions`). A fusion carries one op_name (XLA keeps
+its root's), so a fusion mixing two phases counts for one. The synthetic batch
+is a constant, so ``sample_batch`` is empty here (it is not in
+``bench_update``'s timings either).
 
 On CPU there are no device kernel events; the script then says so and prints
-only the wall time and XLA's counts.
+the wall time, XLA's counts and how many HLO instructions each phase has.
 """
 
 from __future__ import annotations
@@ -20,6 +29,7 @@ import glob
 import gzip
 import json
 import os
+import re
 import sys
 import tempfile
 import time
@@ -29,6 +39,56 @@ import jax
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import bench_update  # noqa: E402
+
+# The named scopes of the learner (d2ac_jax.agents.actor_critic) and the trainer (d2ac_jax.trainer).
+PHASES = ("target_pass", "critic_grad", "actor_step", "sample_batch", "env_step", "buffer_insert")
+
+# "  [ROOT ]%name = <shape> <opcode>(...), ..., metadata={op_name="a/b/c" ...}"; the '%' is optional.
+_INSTRUCTION = re.compile(r"^\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=\s*(.*)$")
+_OP_NAME = re.compile(r'metadata=\{[^}]*?\bop_name="([^"]*)"')
+
+
+def phase_of_path(op_name: str, phases=PHASES) -> str:
+    """The first of ``phases`` that is a component of ``op_name`` ("a/jvp(b)/c": a, b, c), else "other"."""
+    for part in op_name.split("/"):
+        # A transform wraps the scope names under it: "transpose(jvp(critic_grad))".
+        for word in re.split(r"[()]", part):
+            if word in phases:
+                return word
+    return "other"
+
+
+def phase_of_instructions(hlo_text: str, phases=PHASES) -> dict[str, str]:
+    """Instruction name (no ``%``) -> phase, for every instruction of an HLO module's text.
+
+    ``hlo_text``: e.g. ``compiled.as_text()`` (optimized HLO, fused
+    computations included). An instruction's phase is the first of
+    ``phases`` among the components of its ``metadata={op_name="..."}``
+    path (outermost first), "other" when none is or it has no op_name.
+    """
+    out = {}
+    for line in hlo_text.splitlines():
+        m = _INSTRUCTION.match(line)
+        if not m:
+            continue
+        op = _OP_NAME.search(m.group(2))
+        out[m.group(1)] = phase_of_path(op.group(1), phases) if op else "other"
+    return out
+
+
+def kernel_phase(kernel: dict, phases_by_instruction: dict[str, str], phases=PHASES) -> str:
+    """The phase of a trace kernel: through its HLO instruction, else its op_name; "unattributed"."""
+    args = kernel.get("args", {})
+    candidates = [str(args.get("hlo_op", "")), str(args.get("long_name", "")).split(" ")[0], kernel.get("name", "")]
+    for c in candidates:
+        c = c.strip().lstrip("%")
+        # XLA names a fusion's kernel after the instruction with '_' for '.': fusion_12 for fusion.12.
+        for name in (c, re.sub(r"_(\d+)$", r".\1", c)):
+            if name in phases_by_instruction:
+                return phases_by_instruction[name]
+    if "tf_op" in args:  # the op_name path itself, where the trace has it
+        return phase_of_path(str(args["tf_op"]), phases)
+    return "unattributed"
 
 
 def read_trace(log_dir: str) -> dict:
@@ -94,6 +154,10 @@ def profile(algo: str, delay: str, seeds: int, n: int, hidden, log_dir: str, top
     jax.block_until_ready(states)
     jax.profiler.stop_trace()
     kernels = device_kernels(read_trace(log_dir))
+    by_instruction = phase_of_instructions(fn.as_text())
+    phases = collections.Counter()
+    for k in kernels:
+        phases[kernel_phase(k, by_instruction)] += k["dur"]
     by_name = collections.defaultdict(lambda: [0.0, 0, ""])
     for k in kernels:
         entry = by_name[k["name"]]
@@ -106,6 +170,10 @@ def profile(algo: str, delay: str, seeds: int, n: int, hidden, log_dir: str, top
             "busy_us_per_update": busy_time(kernels) / n if kernels else None,
             "kernel_us_per_update": sum(k["dur"] for k in kernels) / n if kernels else None,
             "kernels_per_update": len(kernels) / n if kernels else None,
+            # Kernel time (us) per update of each named-scope phase, largest first.
+            "phases": {p: t / n for p, t in phases.most_common()},
+            # HLO instructions (fused computations' included) per phase: what CPU can say.
+            "hlo_instructions": dict(collections.Counter(by_instruction.values()).most_common()),
             # XLA counts a while loop's body once: these are for the whole loop body.
             "xla_flops_loop_body": cost.get("flops"), "xla_bytes_loop_body": cost.get("bytes accessed"),
             "top": [{"kernel": name[:90], "us_per_update": t / n, "calls_per_update": c / n, "hlo": op}
@@ -141,6 +209,18 @@ def main(argv=None):
               f"kernel time {fmt(r['kernel_us_per_update'], '.0f')} us; "
               f"{fmt(r['kernels_per_update'], '.1f')} kernels/update; XLA loop body: "
               f"{fmt(r['xla_flops_loop_body'], '.3g')} flop, {fmt(r['xla_bytes_loop_body'], '.3g')} bytes")
+        if r["phases"]:
+            total = sum(r["phases"].values())
+            print("| phase | kernel us/update | share |\n|---|---|---|")
+            for phase, us in r["phases"].items():
+                print(f"| {phase} | {us:.1f} | {us / total:.0%} |")
+            if r["phases"].get("unattributed", 0) > 0.2 * total:
+                print("(much unattributed: kernels in CUDA graphs may not name their HLO op; "
+                      "try XLA_FLAGS=--xla_gpu_enable_command_buffer=)")
+        else:
+            print("| phase | HLO instructions |\n|---|---|")
+            for phase, count in r["hlo_instructions"].items():
+                print(f"| {phase} | {count} |")
         if r["top"]:
             print("| kernel | us/update | calls/update | HLO op |\n|---|---|---|---|")
             for t in r["top"]:

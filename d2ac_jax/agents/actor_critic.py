@@ -143,17 +143,19 @@ def make_agent(config: AgentConfig) -> Agent:
         Windows with an episode end before index d are masked out.
         """
         d = batch["reward"].shape[1] - 1
-        alpha = jnp.exp(state.log_alpha)
         action = batch["action"][:, 0]
-        next_history = None  # d = 0 (no delay): no history is kept, BPQL is SAC on the observation
-        if augmented:
-            next_history = shift_history(batch["history"][:, 0], action, state.history_used)
-        next_action, next_log_prob = sample_tanh_gaussian(
-            key, *target_pass_policy.apply(state.policy_params, actor_input(batch["next_obs"][:, 0], next_history)))
-        next_q, _ = target_pass_critic.apply(state.target_critic_params, batch["next_obs"][:, d], next_action)
-        next_value = jnp.min(next_q, axis=0) - alpha * next_log_prob
-        target = batch["reward"][:, d] + config.gamma * (1.0 - batch["terminal"][:, d]) * next_value
-        valid = jnp.prod(1.0 - batch["episode_end"][:, :d], axis=1)
+        with jax.named_scope("target_pass"):  # scopes: profiles attribute device time per phase
+            alpha = jnp.exp(state.log_alpha)
+            next_history = None  # d = 0 (no delay): no history is kept, BPQL is SAC on the observation
+            if augmented:
+                next_history = shift_history(batch["history"][:, 0], action, state.history_used)
+            next_action, next_log_prob = sample_tanh_gaussian(
+                key, *target_pass_policy.apply(state.policy_params,
+                                               actor_input(batch["next_obs"][:, 0], next_history)))
+            next_q, _ = target_pass_critic.apply(state.target_critic_params, batch["next_obs"][:, d], next_action)
+            next_value = jnp.min(next_q, axis=0) - alpha * next_log_prob
+            target = batch["reward"][:, d] + config.gamma * (1.0 - batch["terminal"][:, d]) * next_value
+            valid = jnp.prod(1.0 - batch["episode_end"][:, :d], axis=1)
 
         def loss_fn(params):
             mean, std = critic.apply(params, batch["obs"][:, d], action)
@@ -162,9 +164,10 @@ def make_agent(config: AgentConfig) -> Agent:
         return _apply_critic(state, loss_fn, target, valid)
 
     def _apply_critic(state, loss_fn, target, valid=None):
-        (loss, (mean, std)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.critic_params)
-        updates, critic_opt = critic_tx.update(grads, state.critic_opt, state.critic_params)
-        critic_params = optax.apply_updates(state.critic_params, updates)
+        with jax.named_scope("critic_grad"):
+            (loss, (mean, std)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.critic_params)
+            updates, critic_opt = critic_tx.update(grads, state.critic_opt, state.critic_params)
+            critic_params = optax.apply_updates(state.critic_params, updates)
         metrics = {"critic_loss": loss, "q_mean": jnp.mean(mean), "q_std": jnp.mean(std),
                    "target_mean": jnp.mean(target) if valid is None
                    else jnp.sum(target * valid) / jnp.maximum(jnp.sum(valid), 1.0)}
@@ -178,31 +181,32 @@ def make_agent(config: AgentConfig) -> Agent:
         b, w = batch["reward"].shape
         if state.pmf.shape[0] != w:
             raise ValueError(f"batch window {w} does not match the pmf length {state.pmf.shape[0]}")
-        alpha = jnp.exp(state.log_alpha)
-        act_key, noise_key = jax.random.split(key)
+        with jax.named_scope("target_pass"):  # scopes: profiles attribute device time per phase
+            alpha = jnp.exp(state.log_alpha)
+            act_key, noise_key = jax.random.split(key)
 
-        # All window targets in one pass over [batch * window] next observations.
-        next_obs = batch["next_obs"].reshape((b * w, -1))
-        next_history = None
-        if augmented:  # the history after sending `action`: shift in the action
-            next_history = shift_history(batch["history"], batch["action"], state.history_used)
-            next_history = next_history.reshape((b * w,) + next_history.shape[2:])
-        next_policy = state.target_policy_params if spec.target_policy else state.policy_params
-        next_action, next_log_prob = sample_tanh_gaussian(
-            act_key, *target_pass_policy.apply(next_policy, actor_input(next_obs, next_history)))
-        next_mean, next_std = target_pass_critic.apply(state.target_critic_params,
-                                                  critic_input(next_obs, next_history), next_action)
-        if spec.distributional:
-            noise = jnp.clip(jax.random.normal(noise_key, next_mean.shape), -config.target_noise_clip,
-                             config.target_noise_clip)
-            next_return = (next_mean + next_std * noise)[0]
-        else:
-            next_return = jnp.min(next_mean, axis=0)
-        next_value = (next_return - alpha * next_log_prob).reshape((b, w))
-        step_y = jax.vmap(sdr.step_targets, in_axes=(0, 0, 0, None))(
-            batch["reward"], batch["terminal"], next_value, config.gamma)
-        weights = jax.vmap(sdr.sdr_weights, in_axes=(0, None))(batch["episode_end"], state.pmf)
-        target = jax.lax.stop_gradient(jnp.sum(weights * step_y, axis=1))
+            # All window targets in one pass over [batch * window] next observations.
+            next_obs = batch["next_obs"].reshape((b * w, -1))
+            next_history = None
+            if augmented:  # the history after sending `action`: shift in the action
+                next_history = shift_history(batch["history"], batch["action"], state.history_used)
+                next_history = next_history.reshape((b * w,) + next_history.shape[2:])
+            next_policy = state.target_policy_params if spec.target_policy else state.policy_params
+            next_action, next_log_prob = sample_tanh_gaussian(
+                act_key, *target_pass_policy.apply(next_policy, actor_input(next_obs, next_history)))
+            next_mean, next_std = target_pass_critic.apply(state.target_critic_params,
+                                                           critic_input(next_obs, next_history), next_action)
+            if spec.distributional:
+                noise = jnp.clip(jax.random.normal(noise_key, next_mean.shape), -config.target_noise_clip,
+                                 config.target_noise_clip)
+                next_return = (next_mean + next_std * noise)[0]
+            else:
+                next_return = jnp.min(next_mean, axis=0)
+            next_value = (next_return - alpha * next_log_prob).reshape((b, w))
+            step_y = jax.vmap(sdr.step_targets, in_axes=(0, 0, 0, None))(
+                batch["reward"], batch["terminal"], next_value, config.gamma)
+            weights = jax.vmap(sdr.sdr_weights, in_axes=(0, None))(batch["episode_end"], state.pmf)
+            target = jax.lax.stop_gradient(jnp.sum(weights * step_y, axis=1))
 
         critic_obs = critic_input(obs, history)
 
@@ -219,6 +223,10 @@ def make_agent(config: AgentConfig) -> Agent:
 
     def actor_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         """Policy and temperature step on index 0 of the batch's windows, then Polyak targets."""
+        with jax.named_scope("actor_step"):  # so profiles attribute device time per phase
+            return _actor_step(state, batch, key)
+
+    def _actor_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         alpha = jnp.exp(state.log_alpha)
         obs = batch["obs"][:, 0]
         history = batch["history"][:, 0] if augmented else None
