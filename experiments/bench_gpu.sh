@@ -17,7 +17,8 @@
 #   seqstart  f. the 1-seed paper row, its chunk compiled after init, not alongside       (170)
 #   paper1    f. the 1-seed paper row as the trainer starts (run right after seqstart)    (170)
 #   seeds     d. d2ac training with 1, 4, 16, 64 vmapped seeds                            (230)
-#   profile   where a d2ac update's device time goes, 1 and 8 seeds (profile_update.py)   (80)
+#   profile   where a d2ac update's device time goes, 1 and 8 seeds, by phase (profile_update.py;
+#             no CUDA graphs, so that every kernel names its HLO op)                       (80)
 #   cublaslt  d2ac updates with --xla_gpu_enable_cublaslt=true (fused bias+GELU epilogues) (60)
 #   triton    d2ac updates with --xla_gpu_triton_gemm_any=true (elementwise ops fused into gemms) (60)
 #   bf16      d2ac updates with the target pass in bfloat16 (config target_dtype)           (60)
@@ -82,8 +83,8 @@ step() {
     paper1) run paper1 170 $py "$here/bench.py" --gpu --only paper --paper 4096x204 --paper-seeds 1 \
               --json "$out/paper1.json" ;;
     seeds) run seeds 230 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
-    profile) run profile 80 $py "$here/profile_update.py" --algo d2ac --seeds 1,8 --updates 100 \
-               --json "$out/profile.json" ;;
+    profile) XLA_FLAGS=--xla_gpu_enable_command_buffer= run profile 80 $py "$here/profile_update.py" --algo d2ac \
+               --seeds 1,8 --updates 100 --json "$out/profile.json" ;;
     cublaslt) XLA_FLAGS=--xla_gpu_enable_cublaslt=true d2ac_updates cublaslt ;;
     triton) XLA_FLAGS=--xla_gpu_triton_gemm_any=true d2ac_updates triton ;;
     cli) local t0 run_dir=/tmp/d2ac_cli_run extra status
