@@ -19,6 +19,7 @@
 #   seeds     d. d2ac training with 1, 4, 16, 64 vmapped seeds                            (230)
 #   profile   where a d2ac update's device time goes, 1 and 8 seeds, by phase (profile_update.py;
 #             no CUDA graphs, so that every kernel names its HLO op)                       (80)
+#   profileit the trainer's whole d2ac iteration at 4096 envs x 204 updates, 1 seed, by phase (120)
 #   cublaslt  d2ac updates with --xla_gpu_enable_cublaslt=true (fused bias+GELU epilogues) (60)
 #   triton    d2ac updates with --xla_gpu_triton_gemm_any=true (elementwise ops fused into gemms) (60)
 #   bf16      d2ac updates with the target pass in bfloat16 (config target_dtype)           (60)
@@ -85,6 +86,8 @@ step() {
     seeds) run seeds 230 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
     profile) XLA_FLAGS=--xla_gpu_enable_command_buffer= run profile 80 $py "$here/profile_update.py" --algo d2ac \
                --seeds 1,8 --updates 100 --json "$out/profile.json" ;;
+    profileit) XLA_FLAGS=--xla_gpu_enable_command_buffer= run profileit 120 $py "$here/profile_update.py" \
+                 --algo d2ac --seeds "" --iteration 4096x204 --iterations 10 --json "$out/profileit.json" ;;
     cublaslt) XLA_FLAGS=--xla_gpu_enable_cublaslt=true d2ac_updates cublaslt ;;
     triton) XLA_FLAGS=--xla_gpu_triton_gemm_any=true d2ac_updates triton ;;
     cli) local t0 run_dir=/tmp/d2ac_cli_run extra status
@@ -107,7 +110,7 @@ step() {
 for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
-    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile cublaslt \
+    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile profileit cublaslt \
              triton bf16 ltbf16 env cli; do step $t; done
   else
     step "$s"

@@ -154,30 +154,89 @@ def profile(algo: str, delay: str, seeds: int, n: int, hidden, log_dir: str, top
     jax.block_until_ready(states)
     jax.profiler.stop_trace()
     kernels = device_kernels(read_trace(log_dir))
-    by_instruction = phase_of_instructions(fn.as_text())
+    r = summarise(kernels, phase_of_instructions(fn.as_text()), n, top)
+    return {"algo": algo, "seeds": seeds, "window": window, "updates": n, "compile_s": compile_s,
+            "wall_us_per_update": wall * 1e6, **r,
+            # XLA counts a while loop's body once: these are for the whole loop body.
+            "xla_flops_loop_body": cost.get("flops"), "xla_bytes_loop_body": cost.get("bytes accessed")}
+
+
+def profile_iteration(algo: str, delay: str, num_envs: int, upd: int, iters: int, log_dir: str, top: int) -> dict:
+    """The trainer's whole iteration (env step, buffer insert, ``upd`` updates), one seed, as the trainer runs it.
+
+    Compiles a chunk of ``iters`` iterations of the benchmark's hopper run
+    (``bench.bench_config``: batch 256, 3 x 256, 1e6 buffer), runs it twice
+    (the first chunk holds the warm-up), times the third and traces the fourth.
+    Per-iteration numbers are the chunk's divided by ``iters``.
+    """
+    import bench
+    from d2ac_jax.sweep import make_sweep
+    from d2ac_jax.trainer import make_train
+
+    cfg = bench.bench_config({"hidden": (256, 256, 256), "buffer": 1_000_000, "unroll": 1}, algo, delay,
+                             num_envs, upd)
+    sweep = make_sweep(make_train(cfg), 1, iters)
+    t0 = time.perf_counter()
+    state, run, _ = sweep.init_and_compile(sweep.run_keys(cfg.seed))
+    for _ in range(2):
+        state, _ = run(state)
+    jax.block_until_ready(state)
+    startup = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    state, _ = run(state)
+    jax.block_until_ready(state)
+    wall = (time.perf_counter() - t0) / iters
+    jax.profiler.start_trace(log_dir)
+    state, _ = run(state)
+    jax.block_until_ready(state)
+    jax.profiler.stop_trace()
+    kernels = device_kernels(read_trace(log_dir))
+    r = summarise(kernels, phase_of_instructions(run.as_text()), iters, top)
+    return {"algo": algo, "delay": delay, "num_envs": num_envs, "updates_per_step": upd, "iterations": iters,
+            "startup_s": startup, "wall_ms_per_iteration": wall * 1e3, **r}
+
+
+def summarise(kernels: list[dict], by_instruction: dict[str, str], n: int, top: int) -> dict:
+    """Kernel time per phase and the top kernels, each per ``n`` (updates or iterations), in us."""
     phases = collections.Counter()
-    for k in kernels:
-        phases[kernel_phase(k, by_instruction)] += k["dur"]
     by_name = collections.defaultdict(lambda: [0.0, 0, ""])
     for k in kernels:
+        phases[kernel_phase(k, by_instruction)] += k["dur"]
         entry = by_name[k["name"]]
         entry[0] += k["dur"]
         entry[1] += 1
         entry[2] = entry[2] or hlo_op(k)
     ranked = sorted(by_name.items(), key=lambda kv: -kv[1][0])[:top]
-    return {"algo": algo, "seeds": seeds, "window": window, "updates": n, "compile_s": compile_s,
-            "wall_us_per_update": wall * 1e6,
-            "busy_us_per_update": busy_time(kernels) / n if kernels else None,
-            "kernel_us_per_update": sum(k["dur"] for k in kernels) / n if kernels else None,
-            "kernels_per_update": len(kernels) / n if kernels else None,
-            # Kernel time (us) per update of each named-scope phase, largest first.
+    return {"busy_us": busy_time(kernels) / n if kernels else None,
+            "kernel_us": sum(k["dur"] for k in kernels) / n if kernels else None,
+            "kernels": len(kernels) / n if kernels else None,
+            # Kernel time (us) per n of each named-scope phase, largest first.
             "phases": {p: t / n for p, t in phases.most_common()},
             # HLO instructions (fused computations' included) per phase: what CPU can say.
             "hlo_instructions": dict(collections.Counter(by_instruction.values()).most_common()),
-            # XLA counts a while loop's body once: these are for the whole loop body.
-            "xla_flops_loop_body": cost.get("flops"), "xla_bytes_loop_body": cost.get("bytes accessed"),
-            "top": [{"kernel": name[:90], "us_per_update": t / n, "calls_per_update": c / n, "hlo": op}
+            "top": [{"kernel": name[:90], "us": t / n, "calls": c / n, "hlo": op}
                     for name, (t, c, op) in ranked]}
+
+
+def print_phases(r: dict, per: str) -> None:
+    if r["phases"]:
+        total = sum(r["phases"].values())
+        print(f"| phase | kernel us/{per} | share |\n|---|---|---|")
+        for phase, us in r["phases"].items():
+            print(f"| {phase} | {us:.1f} | {us / total:.0%} |")
+        if r["phases"].get("unattributed", 0) > 0.2 * total:
+            print("(much unattributed: kernels in CUDA graphs may not name their HLO op; "
+                  "try XLA_FLAGS=--xla_gpu_enable_command_buffer=)")
+    else:
+        print("| phase | HLO instructions |\n|---|---|")
+        for phase, count in r["hlo_instructions"].items():
+            print(f"| {phase} | {count} |")
+    if r["top"]:
+        print(f"| kernel | us/{per} | calls/{per} | HLO op |\n|---|---|---|---|")
+        for t in r["top"]:
+            print(f"| {t['kernel']} | {t['us']:.1f} | {t['calls']:.1f} | {t['hlo']} |")
+    else:
+        print("(no device kernel events in the trace: a CPU run)")
 
 
 def fmt(x, spec: str) -> str:
@@ -192,6 +251,9 @@ def main(argv=None):
     p.add_argument("--updates", type=int, default=200)
     p.add_argument("--hidden", default="256,256,256")
     p.add_argument("--top", type=int, default=15)
+    p.add_argument("--iteration", metavar="ENVSxUPDATES",
+                   help="also profile the trainer's whole iteration at this size, one seed (e.g. 4096x204)")
+    p.add_argument("--iterations", type=int, default=20, help="iterations per chunk for --iteration")
     p.add_argument("--trace-dir", help="keep the raw traces here (default: a temporary folder)")
     p.add_argument("--json")
     args = p.parse_args(argv)
@@ -199,34 +261,27 @@ def main(argv=None):
     print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}, matmul precision "
           f"{jax.config.jax_default_matmul_precision or 'default'}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
     results = []
-    for seeds in map(int, args.seeds.split(",")):
+    for seeds in map(int, args.seeds.split(",")) if args.seeds else ():
         log_dir = os.path.join(args.trace_dir, f"{args.algo}_{seeds}") if args.trace_dir else tempfile.mkdtemp()
         r = profile(args.algo, args.delay, seeds, args.updates, [int(h) for h in args.hidden.split(",")], log_dir,
                     args.top)
         results.append(r)
         print(f"\n## {args.algo}, {args.delay} (window {r['window']}), {seeds} seed(s), {args.updates} updates")
-        print(f"wall {r['wall_us_per_update']:.0f} us/update; device busy {fmt(r['busy_us_per_update'], '.0f')} us; "
-              f"kernel time {fmt(r['kernel_us_per_update'], '.0f')} us; "
-              f"{fmt(r['kernels_per_update'], '.1f')} kernels/update; XLA loop body: "
-              f"{fmt(r['xla_flops_loop_body'], '.3g')} flop, {fmt(r['xla_bytes_loop_body'], '.3g')} bytes")
-        if r["phases"]:
-            total = sum(r["phases"].values())
-            print("| phase | kernel us/update | share |\n|---|---|---|")
-            for phase, us in r["phases"].items():
-                print(f"| {phase} | {us:.1f} | {us / total:.0%} |")
-            if r["phases"].get("unattributed", 0) > 0.2 * total:
-                print("(much unattributed: kernels in CUDA graphs may not name their HLO op; "
-                      "try XLA_FLAGS=--xla_gpu_enable_command_buffer=)")
-        else:
-            print("| phase | HLO instructions |\n|---|---|")
-            for phase, count in r["hlo_instructions"].items():
-                print(f"| {phase} | {count} |")
-        if r["top"]:
-            print("| kernel | us/update | calls/update | HLO op |\n|---|---|---|---|")
-            for t in r["top"]:
-                print(f"| {t['kernel']} | {t['us_per_update']:.1f} | {t['calls_per_update']:.1f} | {t['hlo']} |")
-        else:
-            print("(no device kernel events in the trace: a CPU run)")
+        print(f"wall {r['wall_us_per_update']:.0f} us/update; device busy {fmt(r['busy_us'], '.0f')} us; "
+              f"kernel time {fmt(r['kernel_us'], '.0f')} us; {fmt(r['kernels'], '.1f')} kernels/update; "
+              f"XLA loop body: {fmt(r['xla_flops_loop_body'], '.3g')} flop, "
+              f"{fmt(r['xla_bytes_loop_body'], '.3g')} bytes")
+        print_phases(r, "update")
+    if args.iteration:
+        num_envs, upd = map(int, args.iteration.lower().split("x"))
+        log_dir = os.path.join(args.trace_dir, f"{args.algo}_iteration") if args.trace_dir else tempfile.mkdtemp()
+        r = profile_iteration(args.algo, args.delay, num_envs, upd, args.iterations, log_dir, args.top)
+        results.append(r)
+        print(f"\n## {args.algo}, {args.delay}, one seed, the trainer's iteration at {num_envs} envs x {upd} updates "
+              f"({args.iterations} iterations a chunk; start-up {r['startup_s']:.0f} s)")
+        print(f"wall {r['wall_ms_per_iteration']:.2f} ms/iteration; device busy {fmt(r['busy_us'], '.0f')} us; "
+              f"kernel time {fmt(r['kernel_us'], '.0f')} us; {fmt(r['kernels'], '.0f')} kernels/iteration")
+        print_phases(r, "iteration")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)
