@@ -156,10 +156,6 @@ class TrainConfig(LearnerConfig):
     updates_per_step: int = 1  # gradient updates per vector step (num_envs env steps)
     # lax.scan unroll factor of the update loop: a speed knob only, the updates are the same
     update_unroll: int = 1
-    # Draw an iteration's updates_per_step batches in one vmapped gather before the update
-    # scan (the buffer does not change during it), instead of one gather per update: a speed
-    # knob only, the batches and updates are the same; costs one iteration's batches of memory
-    sample_ahead: bool = False
     total_steps: int = 20_000_000
     buffer_size: int = 1_000_000
     batch_size: int = 256

@@ -100,55 +100,36 @@ def make_update_loop(agent: Agent, config: TrainConfig) -> Callable:
     then the actor step, with no cond (a cond becomes a select running both
     branches under a vmap over seeds). Same schedule as ``agent.update``,
     which is used otherwise.
-
-    With ``config.sample_ahead`` every batch of the iteration is drawn
-    before the scan, ``jax.vmap(sample)`` over the same keys, and the scan
-    reads its batch from that stack: the same batches in the same order, so
-    the same updates, from one gather per field instead of one per update.
     """
     policy_delay = config.policy_delay
     grouped = config.updates_per_step % policy_delay == 0
-    ahead = config.sample_ahead
 
     def update_many(agent_state: AgentState, sample: Callable[[jax.Array], dict], key: jax.Array):
         def sample_batch(k):
             with jax.named_scope("sample_batch"):  # so profiles attribute device time per phase
                 return sample(k)
 
-        def batches_ahead(sample_keys, depth: int):  # keys [U] or [G, P] -> field -> [U or G, P, batch, ...]
-            draw = sample
-            for _ in range(depth):
-                draw = jax.vmap(draw)
-            with jax.named_scope("sample_batch"):
-                return draw(sample_keys)
-
         if not grouped:
-            pairs = jax.vmap(jax.random.split)(jax.random.split(key, config.updates_per_step))  # [U, 2, key]
+            def one(s, k):
+                sample_key, step_key = jax.random.split(k)
+                return agent.update(s, sample_batch(sample_key), step_key)
 
-            def one(s, xs):
-                (sample_key, step_key), batch = xs
-                return agent.update(s, sample_batch(sample_key) if batch is None else batch, step_key)
-
-            batches = batches_ahead(pairs[:, 0], 1) if ahead else None
-            return jax.lax.scan(one, agent_state, ((pairs[:, 0], pairs[:, 1]), batches),
+            return jax.lax.scan(one, agent_state, jax.random.split(key, config.updates_per_step),
                                 unroll=config.update_unroll)
 
-        group_keys = jax.vmap(lambda k: jax.random.split(k, 2 * policy_delay + 1))(
-            jax.random.split(key, config.updates_per_step // policy_delay))  # [G, 2 * policy_delay + 1, key]
-
-        def group(s, xs):
-            keys, batches = xs
+        def group(s, k):
+            keys = jax.random.split(k, 2 * policy_delay + 1)
             critic_metrics = []
             for i in range(policy_delay):
-                batch = sample_batch(keys[2 * i]) if batches is None else jax.tree.map(lambda x: x[i], batches)
+                batch = sample_batch(keys[2 * i])
                 s, m = agent.critic_step(s, batch, keys[2 * i + 1])
                 critic_metrics.append(m)
             s, actor_metrics = agent.actor_step(s, batch, keys[-1])
             summed = jax.tree.map(lambda *x: sum(x), *critic_metrics)
             return s, {**summed, **actor_metrics, "actor_updates": jnp.ones((), jnp.float32)}
 
-        batches = batches_ahead(group_keys[:, 0:2 * policy_delay:2], 2) if ahead else None  # [G, policy_delay, ...]
-        return jax.lax.scan(group, agent_state, (group_keys, batches), unroll=config.update_unroll)
+        return jax.lax.scan(group, agent_state, jax.random.split(key, config.updates_per_step // policy_delay),
+                            unroll=config.update_unroll)
 
     return update_many
 

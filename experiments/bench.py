@@ -88,8 +88,7 @@ def bench_config(s, algo, delay, num_envs, upd, seeds=1, buffer_size=None) -> Tr
     """The hopper run every section measures: batch 256, ``s``'s networks, buffer and unroll."""
     return TrainConfig(env="hopper", algo=algo, obs_delay=delay, num_envs=num_envs, updates_per_step=upd,
                        buffer_size=buffer_size or s["buffer"], batch_size=256, warmup_steps=10_000,
-                       hidden=s["hidden"], num_seeds=seeds, update_unroll=s["unroll"],
-                       sample_ahead=s.get("sample_ahead", False))
+                       hidden=s["hidden"], num_seeds=seeds, update_unroll=s["unroll"])
 
 
 def ours_throughput(algo, delay, num_envs, upd, s, iters=None, seeds=1):
@@ -259,12 +258,9 @@ def main(argv=None):
     p.add_argument("--sequential-start", action="store_true",
                    help="our runs compile their chunk after init has finished, not alongside it, as the CLI "
                         "did before Sweep.init_and_compile (start-up before/after)")
-    p.add_argument("--sample-ahead", action="store_true",
-                   help="our runs draw each iteration's batches before its update scan (config sample_ahead)")
     p.add_argument("--json", help="write all measurements as JSON")
     args = p.parse_args(argv)
-    s = dict(SIZES["gpu" if args.gpu else "cpu"], sequential_start=args.sequential_start,
-             sample_ahead=args.sample_ahead)
+    s = dict(SIZES["gpu" if args.gpu else "cpu"], sequential_start=args.sequential_start)
     try:
         if args.e2e:
             s["e2e"] = [tuple(int(x) for x in item.split("x")) for item in args.e2e.split(",")]
@@ -290,7 +286,6 @@ def main(argv=None):
         p.error(f"unknown section(s) {sorted(unknown)}; choose from {','.join(SECTIONS)}")
     print(f"# d2ac-jax benchmark ({'GPU' if args.gpu else 'CPU'} sizes): {meta()}, "
           f"update scan unroll {s['unroll']}, {'sequential' if s['sequential_start'] else 'overlapped'} start-up, "
-          f"batches drawn {'ahead of' if s['sample_ahead'] else 'inside'} the update scan, "
           f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
     print(f"command: python experiments/bench.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     out = []

@@ -20,7 +20,6 @@
 #   profile   where a d2ac update's device time goes, 1 and 8 seeds, by phase (profile_update.py;
 #             no CUDA graphs, so that every kernel names its HLO op)                       (80)
 #   profileit the trainer's whole d2ac iteration at 4096 envs x 204 updates, 1 seed, by phase (120)
-#   ahead     e2e d2ac 4096 x 204, batches drawn in the update loop then ahead of it (sample_ahead) (200)
 #   cublaslt  d2ac updates with --xla_gpu_enable_cublaslt=true (fused bias+GELU epilogues) (60)
 #   triton    d2ac updates with --xla_gpu_triton_gemm_any=true (elementwise ops fused into gemms) (60)
 #   bf16      d2ac updates with the target pass in bfloat16 (config target_dtype)           (60)
@@ -89,9 +88,6 @@ step() {
                --seeds 1,8 --updates 100 --json "$out/profile.json" ;;
     profileit) XLA_FLAGS=--xla_gpu_enable_command_buffer= run profileit 120 $py "$here/profile_update.py" \
                  --algo d2ac --seeds "" --iteration 4096x204 --iterations 10 --json "$out/profileit.json" ;;
-    ahead) run ahead 200 bash -c "$py $here/bench.py --gpu --only e2e --e2e 4096x204 --trainers d2ac \
-             --json $out/ahead_base.json && $py $here/bench.py --gpu --only e2e --e2e 4096x204 --trainers d2ac \
-             --sample-ahead --json $out/ahead.json" ;;
     cublaslt) XLA_FLAGS=--xla_gpu_enable_cublaslt=true d2ac_updates cublaslt ;;
     triton) XLA_FLAGS=--xla_gpu_triton_gemm_any=true d2ac_updates triton ;;
     cli) local t0 run_dir=/tmp/d2ac_cli_run extra status
@@ -114,7 +110,7 @@ step() {
 for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
-    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile profileit ahead cublaslt \
+    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile profileit cublaslt \
              triton bf16 ltbf16 env cli; do step $t; done
   else
     step "$s"

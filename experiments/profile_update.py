@@ -161,8 +161,7 @@ def profile(algo: str, delay: str, seeds: int, n: int, hidden, log_dir: str, top
             "xla_flops_loop_body": cost.get("flops"), "xla_bytes_loop_body": cost.get("bytes accessed")}
 
 
-def profile_iteration(algo: str, delay: str, num_envs: int, upd: int, iters: int, log_dir: str, top: int,
-                      sample_ahead: bool = False) -> dict:
+def profile_iteration(algo: str, delay: str, num_envs: int, upd: int, iters: int, log_dir: str, top: int) -> dict:
     """The trainer's whole iteration (env step, buffer insert, ``upd`` updates), one seed, as the trainer runs it.
 
     Compiles a chunk of ``iters`` iterations of the benchmark's hopper run
@@ -174,8 +173,8 @@ def profile_iteration(algo: str, delay: str, num_envs: int, upd: int, iters: int
     from d2ac_jax.sweep import make_sweep
     from d2ac_jax.trainer import make_train
 
-    cfg = bench.bench_config({"hidden": (256, 256, 256), "buffer": 1_000_000, "unroll": 1,
-                              "sample_ahead": sample_ahead}, algo, delay, num_envs, upd)
+    cfg = bench.bench_config({"hidden": (256, 256, 256), "buffer": 1_000_000, "unroll": 1}, algo, delay,
+                             num_envs, upd)
     sweep = make_sweep(make_train(cfg), 1, iters)
     t0 = time.perf_counter()
     state, run, _ = sweep.init_and_compile(sweep.run_keys(cfg.seed))
@@ -254,7 +253,6 @@ def main(argv=None):
     p.add_argument("--top", type=int, default=15)
     p.add_argument("--iteration", metavar="ENVSxUPDATES",
                    help="also profile the trainer's whole iteration at this size, one seed (e.g. 4096x204)")
-    p.add_argument("--sample-ahead", action="store_true", help="--iteration with config sample_ahead")
     p.add_argument("--iterations", type=int, default=20, help="iterations per chunk for --iteration")
     p.add_argument("--trace-dir", help="keep the raw traces here (default: a temporary folder)")
     p.add_argument("--json")
@@ -277,12 +275,10 @@ def main(argv=None):
     if args.iteration:
         num_envs, upd = map(int, args.iteration.lower().split("x"))
         log_dir = os.path.join(args.trace_dir, f"{args.algo}_iteration") if args.trace_dir else tempfile.mkdtemp()
-        r = profile_iteration(args.algo, args.delay, num_envs, upd, args.iterations, log_dir, args.top,
-                              args.sample_ahead)
+        r = profile_iteration(args.algo, args.delay, num_envs, upd, args.iterations, log_dir, args.top)
         results.append(r)
         print(f"\n## {args.algo}, {args.delay}, one seed, the trainer's iteration at {num_envs} envs x {upd} updates "
-              f"({args.iterations} iterations a chunk; start-up {r['startup_s']:.0f} s; batches drawn "
-              f"{'ahead' if args.sample_ahead else 'in the loop'})")
+              f"({args.iterations} iterations a chunk; start-up {r['startup_s']:.0f} s)")
         print(f"wall {r['wall_ms_per_iteration']:.2f} ms/iteration; device busy {fmt(r['busy_us'], '.0f')} us; "
               f"kernel time {fmt(r['kernel_us'], '.0f')} us; {fmt(r['kernels'], '.0f')} kernels/iteration")
         print_phases(r, "iteration")

@@ -4,7 +4,7 @@ The Adam step counts in the optimiser states are an independent record of how
 often each network was updated. With ``policy_delay`` 2 the actor steps after
 every 2nd critic step, whether the trainer places it statically (an even
 ``updates_per_step``) or through ``agent.update``'s cond (an odd one), and the
-scan's unroll factor and drawing the batches ahead change nothing but speed.
+scan's unroll factor changes nothing but speed.
 """
 
 import functools
@@ -20,10 +20,10 @@ from d2ac_jax.trainer import make_train
 ITERATIONS = 3
 
 
-def _config(updates_per_step: int, unroll: int = 1, sample_ahead: bool = False) -> TrainConfig:
+def _config(updates_per_step: int, unroll: int = 1) -> TrainConfig:
     return TrainConfig(env="point", algo="d2ac", obs_delay="constant:1", episode_length=10, num_envs=4,
                        hidden=(16, 16), batch_size=16, buffer_size=400, warmup_steps=40,
-                       updates_per_step=updates_per_step, update_unroll=unroll, sample_ahead=sample_ahead)
+                       updates_per_step=updates_per_step, update_unroll=unroll)
 
 
 def _adam_count(opt_state) -> int:
@@ -56,15 +56,6 @@ def test_unrolled_update_scan_gives_the_same_state():
     unrolled, _ = _train(_config(4, unroll=2))
     for a, b in zip(jax.tree.leaves(rolled.agent), jax.tree.leaves(unrolled.agent)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
-
-
-@pytest.mark.parametrize("updates_per_step", [3, 4])  # the cond schedule and the grouped one
-def test_sampling_ahead_gives_the_same_state(updates_per_step):
-    """The same keys draw the same batches whether drawn in the loop or all before it."""
-    in_loop, m_loop = _train(_config(updates_per_step))
-    ahead, m_ahead = _train(_config(updates_per_step, sample_ahead=True))
-    for a, b in zip(jax.tree.leaves((in_loop.agent, m_loop)), jax.tree.leaves((ahead.agent, m_ahead))):
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7)
 
 
 def test_unroll_must_be_positive():
