@@ -6,7 +6,7 @@
 # Steps run in the order given, each under min(its own cap, what is left of BUDGET seconds);
 # a step with under 30 s left is skipped and says so. Steps (cap in s):
 #   e2e4096   c. end-to-end, 4096 envs x 204 updates: ours sac, ours d2ac, brax SAC      (300)
-#   e2e160    c. the same at 160 envs x 8 updates (ours sac, brax SAC, then ours d2ac)      (220)
+#   e2e160    c. the same at 160 envs x 8 updates (ours sac, brax SAC, then ours d2ac)      (520)
 #   e2ebrax   c. 4096 x 204, ours sac and brax SAC only (when d2ac's row is already in)    (290)
 #   update    b. updates, 1 and 8 seeds, d2ac/dsac/sac, default matmul precision          (110)
 #   d2acbase  b. d2ac updates alone, 1 and 8 seeds: the same-call baseline of the variants (60)
@@ -69,7 +69,7 @@ step() {
     e2e4096) run e2e4096 300 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --json "$out/e2e4096.json" ;;
     e2ebrax) run e2ebrax 290 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers sac,brax \
                --json "$out/e2ebrax.json" ;;
-    e2e160) run e2e160 220 $py "$here/bench.py" --gpu --only e2e --e2e 160x8 --trainers sac,brax,d2ac \
+    e2e160) run e2e160 520 $py "$here/bench.py" --gpu --only e2e --e2e 160x8 --trainers sac,brax,d2ac \
               --json "$out/e2e160.json" ;;
     d2acbase) d2ac_updates d2acbase ;;
     update) run update 110 $py "$here/bench_update.py" --algos d2ac,dsac,sac --seeds 1,8 --updates 2000 \
