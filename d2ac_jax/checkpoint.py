@@ -25,7 +25,8 @@ import orbax.checkpoint as ocp
 __all__ = ["CheckpointError", "Checkpointer", "state_signature"]
 
 # 2: the signature hashes key paths (version 1 hashed the treedef's repr, which holds object addresses)
-FORMAT_VERSION = 2
+# 3: the env state keeps each run's history_used (DelayQueues), and BPQL's pmf is one-hot at its d
+FORMAT_VERSION = 3
 CHECKSUM_FILE = "d2ac_checksums.json"
 _ITEMS = ("state", "meta")
 

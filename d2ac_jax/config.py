@@ -229,15 +229,10 @@ class TrainConfig(LearnerConfig):
         return self.replace(obs_delay=obs_delay, action_delay=action_delay, delay_sweep=())
 
     def check_settings(self, settings: list[tuple[str, str]], key: str = "delays") -> list["TrainConfig"]:
-        """One validated config per setting; BPQL's settings must share their window."""
+        """One validated config per setting."""
         if not settings:
             raise ConfigError(f"{key}: a delay sweep needs at least one (obs_delay, action_delay) pair")
-        configs = [self.setting(o, a) for o, a in settings]
-        if ALGORITHMS[self.algo].aligned_critic and len({c.window for c in configs}) > 1:
-            raise ConfigError(f"{key}: {self.algo} looks round(mean delay) steps ahead, which differs between "
-                              f"{[f'{c.obs_delay}+{c.action_delay}' for c in configs]}; sweep delays with the "
-                              "same rounded mean")
-        return configs
+        return [self.setting(o, a) for o, a in settings]
 
     @property
     def window(self) -> int:
@@ -256,9 +251,17 @@ class TrainConfig(LearnerConfig):
 
     @property
     def target_pmf(self):
-        """The pmf the learner mixes targets with, length ``window`` (one-hot at 0 without SDR)."""
-        if ALGORITHMS[self.algo].sdr:
+        """The pmf the learner mixes targets with, length ``window``.
+
+        SDR: the total delay's pmf. BPQL's aligned critic: one-hot at its
+        look-ahead d = window - 1 (so a sweep padded to a longer window keeps
+        each run's own d as data). Otherwise one-hot at 0.
+        """
+        spec = ALGORITHMS[self.algo]
+        if spec.sdr:
             return self.total_delay.pmf
+        if spec.aligned_critic:
+            return [0.0] * (self.window - 1) + [1.0]
         return [1.0] + [0.0] * (self.window - 1)
 
     def warmup_iterations_for(self, window: int) -> int:

@@ -161,7 +161,7 @@ def mask_history(history: jax.Array, used: jax.Array | int) -> jax.Array:
     """``history`` ``[..., M, act_dim]`` (oldest first) with all but the newest ``used`` slots zeroed.
 
     A delay sweep pads every run's action history to the largest max delay
-    M; a run whose own max total delay is ``used`` < M keeps zeros in the
+    M; a run whose own max total delay (or, for BPQL, look-ahead d) is ``used`` < M keeps zeros in the
     older slots, exactly what its unpadded history would give a network
     (a zero input adds nothing to the first layer).
     """

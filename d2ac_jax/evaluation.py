@@ -29,7 +29,7 @@ def make_evaluate(trainer, episodes: int | None = None, delayed: bool = True) ->
     config = trainer.config
     episodes = episodes or config.eval_episodes
     train_env = trainer.env.env
-    # Undelayed, an augmented policy still gets its last M actions (now all applied).
+    # Undelayed, an augmented policy still gets its last actions (now all applied), as many as in training.
     env = train_env if delayed else DelayedEnv(train_env.env, history_length=train_env.history_length)
     horizon = config.episode_length + env.max_obs_delay + env.max_action_delay + 1
     act = trainer.agent.act_deterministic
@@ -42,7 +42,9 @@ def make_evaluate(trainer, episodes: int | None = None, delayed: bool = True) ->
             pmfs = (table.obs_pmf[delay_index], table.action_pmf[delay_index])
         else:
             pmfs = (None, None)
-        state = jax.vmap(lambda k: env.reset(k, *pmfs))(jax.random.split(key, episodes))
+        # The history slots the run filled in training (BPQL: its own d), delayed or not.
+        used = table.history_used[delay_index]
+        state = jax.vmap(lambda k: env.reset(k, *pmfs, used))(jax.random.split(key, episodes))
 
         def running(carry):
             t, _, _, alive = carry

@@ -53,7 +53,7 @@ class DelayTable:
     obs_pmf: jax.Array  # [D, max_obs_delay + 1]
     action_pmf: jax.Array  # [D, max_action_delay + 1]
     target_pmf: jax.Array  # [D, window]
-    history_used: jax.Array  # [D] int32 action-history slots each setting fills (delays.joint_max_delay)
+    history_used: jax.Array  # [D] int32 action-history slots each setting fills (env and learner alike)
 
     def __len__(self) -> int:
         return len(self.names)
@@ -162,6 +162,12 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         raise ValueError(f"the env keeps {env.env.history_length} past actions, the agent needs "
                          f"{agent_config.history_size}")
     table_rows = [env.env.padded_pmfs(c.obs_delay, c.action_delay) for c in settings]
+    # Action-history slots each run fills: its max total delay (from the same pmfs as the env's),
+    # and with a history-fed learner at most the number its own networks read (BPQL's actor:
+    # round(mean delay) < max delay), so that each run of a sweep sees what it would alone.
+    max_total = jnp.asarray([delays_lib.joint_max_delay(o, a) for o, a in table_rows])
+    networks_read = jnp.asarray([max(a.actor_history, a.critic_history) for a in per_setting], jnp.int32)
+    history_used = jnp.minimum(max_total, networks_read) if augmented else max_total
     obs_pmf = jnp.stack([r[0] for r in table_rows])
     action_pmf = jnp.stack([r[1] for r in table_rows])
     delay_table = DelayTable(
@@ -170,8 +176,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         action_pmf=action_pmf,
         target_pmf=jnp.stack([jnp.pad(jnp.asarray(c.target_pmf, jnp.float32), (0, window - c.window))
                               for c in settings]),
-        # What the env masks its history to, from the same pmfs.
-        history_used=jax.vmap(delays_lib.joint_max_delay)(obs_pmf, action_pmf))
+        history_used=history_used)
     n = config.num_envs
     warmup_iterations = config.warmup_iterations_for(window)
 
@@ -193,7 +198,8 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
     def init(key: jax.Array, delay_index: jax.Array | int = 0) -> TrainState:
         """A fresh run of delay setting ``delay_index``, its buffer filled by the warm-up."""
         agent_key, env_key, warm_key, key = jax.random.split(key, 4)
-        env_state = env.reset(env_key, delay_table.obs_pmf[delay_index], delay_table.action_pmf[delay_index])
+        env_state = env.reset(env_key, delay_table.obs_pmf[delay_index], delay_table.action_pmf[delay_index],
+                              delay_table.history_used[delay_index])
         example = transition_row(env_state, jnp.zeros((n, env.action_size)), env_state, augmented)
         state = TrainState(
             agent=agent.init(agent_key, delay_table.target_pmf[delay_index], delay_table.history_used[delay_index]),

@@ -20,8 +20,8 @@ makes a command start only the programs it can finish.
 
 Each (env, algorithm) is ONE training program: every delay setting and seed
 runs side by side (``python -m d2ac_jax.train --delays ...``), in its own run
-directory ``OUT/<env>_<algo>`` (BPQL, whose critic looks round(mean delay)
-steps ahead, gets one directory per distinct rounded mean). The script is
+directory ``OUT/<env>_<algo>`` (BPQL too: each run's look-ahead
+round(mean delay) is data, its window padded to the largest). The script is
 resumable: finished directories are skipped, unfinished ones resumed from
 their last checkpoint, and ``--time-limit`` (seconds for this invocation)
 stops cleanly so a GPU job fits its per-command limit; run it again to go on.
@@ -83,18 +83,7 @@ QUICK = dict(envs=("point",), algos=("d2ac", "sac"), delays=("constant:1", "gamm
 
 def run_groups(envs, algos, delays) -> list[tuple[str, str, tuple[str, ...], str]]:
     """``(env, algo, delays, run dir name)`` per training program."""
-    groups = []
-    for env in envs:
-        for algo in algos:
-            if algo == "bpql":  # one program per rounded mean delay (its window)
-                by_d: dict[int, list[str]] = {}
-                for d in delays:
-                    by_d.setdefault(int(round(delays_lib.get(d).mean)), []).append(d)
-                for d, members in sorted(by_d.items()):
-                    groups.append((env, algo, tuple(members), f"{env}_{algo}_d{d}"))
-            else:
-                groups.append((env, algo, tuple(delays), f"{env}_{algo}"))
-    return groups
+    return [(env, algo, tuple(delays), f"{env}_{algo}") for env in envs for algo in algos]
 
 
 def _summary(run_dir: str) -> dict | None:

@@ -269,7 +269,8 @@ def test_bfloat16_target_pass_rounds_the_same_targets(algo, window):
     targets = {}
     for dtype in ("float32", "bfloat16"):
         agent = make_agent(agent_config(algo, target_dtype=dtype, **history))
-        state = jax.jit(agent.init)(jax.random.key(1), jnp.full((window,), 1.0 / window))
+        pmf = jnp.eye(window)[-1] if algo == "bpql" else jnp.full((window,), 1.0 / window)  # bpql: d = window - 1
+        state = jax.jit(agent.init)(jax.random.key(1), pmf)
         # Larger weights than the init's, so that targets are O(1-10) and rounding shows.
         state = state.replace(target_critic_params=jax.tree.map(lambda x: 3.0 * x, state.target_critic_params))
         step = jax.jit(jax.vmap(agent.critic_step, in_axes=(None, 0, None)))

@@ -61,7 +61,9 @@ def test_history_lengths_and_windows(obs_delay, action_delay):
         assert (cfg.history_size, cfg.window) == (size, window), algo
         agent = cfg.agent(4, 2)
         assert (agent.history_size, agent.actor_history, agent.critic_history) == (size, actor, critic), algo
-        if not ALGORITHMS[algo].sdr:  # one-step targets: the pmf is one-hot at 0 over the window
+        if ALGORITHMS[algo].aligned_critic:  # BPQL: one-hot at its look-ahead d, the window's last index
+            np.testing.assert_array_equal(cfg.target_pmf, np.eye(window)[d])
+        elif not ALGORITHMS[algo].sdr:  # one-step targets: the pmf is one-hot at 0 over the window
             np.testing.assert_array_equal(cfg.target_pmf, np.eye(window)[0])
         assert cfg.warmup_iterations >= window
 
@@ -256,7 +258,7 @@ def bpql_setup():
     config = AgentConfig(obs_size=OBS, action_size=ACT, algo="bpql", hidden=(8, 8), activation="relu",
                          history_size=M_BPQL, actor_history=D, critic_history=0, gamma=GAMMA, init_log_alpha=-60.0)
     agent = make_agent(config)
-    state = agent.init(jax.random.key(1), jnp.eye(D + 1)[0])
+    state = agent.init(jax.random.key(1), jnp.eye(D + 1)[D])  # BPQL's target pmf: one-hot at its look-ahead d
     rng = np.random.default_rng(7)
     policy_A = 0.3 * rng.normal(size=(ACT, OBS + D * ACT))
     target_u, live_u = 0.5 * rng.normal(size=OBS + ACT), 0.5 * rng.normal(size=OBS + ACT)
@@ -344,6 +346,32 @@ def test_bpql_policy_loss_by_hand():
     *_, policy_loss = bpql_reference(cases, nets)
     np.testing.assert_allclose(metrics["policy_loss"], policy_loss, rtol=1e-5, atol=1e-4)
     assert np.all(np.asarray(metrics["policy_loss"])[[1, 2, 5]] == 0)
+
+
+def test_bpql_window_padded_for_a_sweep_changes_nothing():
+    """A run of d = 2 in a program padded to window 5: the pmf's one at index d picks the same slots.
+
+    The extra slots hold random data and episode ends, which must not reach the
+    target, the mask or the policy loss.
+    """
+    state, _, critic, actor = bpql_setup()
+    rng = np.random.default_rng(4)
+    cases = bpql_cases(rng)
+    pad = 2
+    padded = {k: np.concatenate([v, rng.normal(size=v[:, :pad].shape)], axis=1) for k, v in cases.items()}
+    padded["terminal"][:, -pad:] = padded["episode_end"][:, -pad:] = 1.0
+    padded_state = state.replace(pmf=jnp.eye(D + 1 + pad)[D])
+    key = jax.random.key(5)
+    unpadded = {}
+    for name, step in (("critic", critic), ("actor", actor)):
+        _, unpadded[name] = step(state, as_batches(cases), key)
+        _, got = step(padded_state, as_batches(padded), key)
+        for metric, want in unpadded[name].items():
+            np.testing.assert_allclose(np.asarray(got[metric]), np.asarray(want), rtol=1e-6, atol=1e-6,
+                                       err_msg=metric)
+    # and the index is read from the pmf: one-hot at D + 1 looks one step further
+    _, further = critic(state.replace(pmf=jnp.eye(D + 1 + pad)[D + 1]), as_batches(padded), key)
+    assert np.max(np.abs(np.asarray(further["target_mean"]) - np.asarray(unpadded["critic"]["target_mean"]))) > 1e-3
 
 
 # --------------------------------------------------------------------------------------------

@@ -156,6 +156,61 @@ def test_sac_aug_sweep_keeps_each_settings_history():
     assert np.any(stored[0, :, :, 5:] != 0.0) and np.any(stored[1, :, :, :5] != 0.0)
 
 
+def test_bpql_sweep_keeps_each_settings_look_ahead_and_history():
+    """bpql over constant:1 (d = 1) and uniform (1..13, d = round(7.0) = 7) in one program.
+
+    The windows are padded to 8 and each run's target pmf is one-hot at its
+    own d. The env keeps 13 history slots (the largest max delay) but fills
+    only the d newest that the run's actor reads: under the uniform delay,
+    7 of its 13, fewer than its max delay.
+    """
+    cfg = TrainConfig(env="counter", algo="bpql", episode_length=12, num_envs=2, hidden=(8,), batch_size=4,
+                      buffer_size=200, warmup_steps=20)
+    trainer = make_train(cfg, delays=[("constant:1", "none"), ("uniform", "none")])
+    np.testing.assert_array_equal(np.asarray(trainer.delay_table.target_pmf), np.eye(8)[[1, 7]])
+    np.testing.assert_array_equal(np.asarray(trainer.delay_table.history_used), [1, 7])
+    sw = make_sweep(trainer, num_seeds=1, chunk_iterations=3)
+    state, metrics = sw.run(sw.init(sw.run_keys(0)))
+    np.testing.assert_array_equal(np.asarray(state.agent.history_used), [1, 7])
+    assert np.all(np.isfinite(np.asarray(metrics["critic_loss"])))
+    stored = np.asarray(state.buffer.data["history"])  # [runs, rows, envs, M = 13, act]
+    assert stored.shape[3] == 13
+    np.testing.assert_array_equal(stored[0, :, :, :12], 0.0)
+    np.testing.assert_array_equal(stored[1, :, :, :6], 0.0)
+    assert np.any(stored[0, :, :, 12] != 0.0) and np.any(stored[1, :, :, 6] != 0.0)
+
+
+@pytest.mark.parametrize("delayed", [True, False])
+def test_bpql_sweep_evaluates_on_each_runs_own_history(delayed):
+    """Evaluation, delayed or not, shows each run the history slots it trained on.
+
+    gamma (max delay 6, d = 2) and uniform (max 13, d = 7) share a 13-slot
+    history. A policy that always sends 0.5 must see exactly the d newest slots
+    filled, never older ones (which would be actions it never saw in training).
+    """
+    cfg = TrainConfig(env="counter", algo="bpql", episode_length=6, num_envs=2, hidden=(8,), batch_size=4,
+                      buffer_size=200, warmup_steps=20, eval_episodes=2)
+    trainer = make_train(cfg, delays=[("gamma", "none"), ("uniform", "none")])
+    np.testing.assert_array_equal(np.asarray(trainer.delay_table.history_used), [2, 7])
+    seen = []
+
+    def spy(policy_params, obs, history=None):
+        jax.debug.callback(lambda h: seen.append(np.asarray(h)), history)
+        return jnp.full((obs.shape[0], trainer.env.action_size), 0.5)
+
+    spying = trainer.replace(agent=trainer.agent.replace(act_deterministic=spy))
+    from d2ac_jax.evaluation import make_evaluate
+
+    evaluate = make_evaluate(spying, delayed=delayed)
+    for index, d in enumerate((2, 7)):
+        seen.clear()
+        jax.block_until_ready(evaluate(None, jax.random.key(0), index))
+        histories = np.stack(seen)  # [steps, episodes, 13, act]
+        assert histories.shape[2] == 13
+        np.testing.assert_array_equal(histories[..., :13 - d, :], 0.0)
+        assert set(np.unique(histories[..., 13 - d:, :])) == {0.0, 0.5}
+
+
 TINY = ["--env", "point", "--set", "hidden=[16,16]", "--set", "episode_length=10", "--num-envs", "2",
         "--set", "warmup_steps=40", "--set", "log_every=80", "--eval-every", "200", "--set", "eval_episodes=2",
         "--set", "batch_size=8", "--set", "buffer_size=400", "--no-tensorboard"]
@@ -206,7 +261,6 @@ def test_cli_delay_sweep_resumes_and_plots(cli_sweep, tmp_path):
 @pytest.mark.parametrize("args, match", [
     (["--delays", "gamma,gamma"], "delay_sweep: repeated"),
     (["--delays", "gamma,bogus"], "delay_sweep: unknown delay spec"),
-    (["--delays", "constant:1,uniform", "--algo", "bpql"], "delay_sweep: bpql"),
 ])
 def test_cli_delay_sweep_bad_input(args, match, tmp_path, capsys):
     from d2ac_jax import train as train_cli

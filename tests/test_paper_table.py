@@ -13,16 +13,14 @@ import paper_table  # noqa: E402
 from d2ac_jax import delays  # noqa: E402
 
 
-def test_bpql_runs_grouped_by_rounded_mean_delay():
-    groups = paper_table.run_groups(["hopper"], ["d2ac", "bpql"], paper_table.DELAYS)
-    assert groups[0] == ("hopper", "d2ac", paper_table.DELAYS, "hopper_d2ac")
-    means = {d: float(np.dot(np.arange(len(delays.get(d).pmf)), delays.get(d).pmf)) for d in paper_table.DELAYS}
-    want = {}
-    for d, m in means.items():
-        want.setdefault(int(round(m)), []).append(d)
-    got = {name: ds for _, algo, ds, name in groups if algo == "bpql"}
-    assert got == {f"hopper_bpql_d{k}": tuple(v) for k, v in sorted(want.items())}
-    assert got["hopper_bpql_d5"] == ("double_gaussian", "constant:5")  # means 5.0 and 5
+def test_one_program_per_env_and_algorithm():
+    """Every delay of an (env, algorithm) in one program, BPQL's different look-aheads too."""
+    groups = paper_table.run_groups(["hopper", "walker2d"], ["d2ac", "bpql"], paper_table.DELAYS)
+    assert groups == [(env, algo, paper_table.DELAYS, f"{env}_{algo}") for env in ("hopper", "walker2d")
+                      for algo in ("d2ac", "bpql")]
+    means = {int(round(float(np.dot(np.arange(len(delays.get(d).pmf)), delays.get(d).pmf))))
+             for d in paper_table.DELAYS}
+    assert len(means) > 1  # the paper's delays do differ in BPQL's d: one program must hold several
 
 
 def test_bold_within_one_sem_of_best_and_beats_rule():

@@ -54,8 +54,8 @@ class AgentState:
     alpha_opt: optax.OptState
     log_alpha: jax.Array  # []
     pmf: jax.Array  # [window] delay pmf the target mixes with (data, so delays can be vmapped)
-    # [] int32: newest slots of the action history this run uses (its own max total delay; the
-    # env zeroes the older slots of a history padded for a delay sweep, and so does the learner).
+    # [] int32: newest slots of the action history this run uses (its own max total delay, BPQL's
+    # d; the env zeroes the older slots of a history padded for a delay sweep, and so does the learner).
     history_used: jax.Array
     step: jax.Array  # [] int32 critic updates done
 
@@ -74,6 +74,11 @@ class Agent:
 
 CRITIC_METRICS = ("critic_loss", "q_mean", "q_std", "target_mean")
 ACTOR_METRICS = ("policy_loss", "alpha", "entropy", "alpha_loss")
+
+
+def at_index(x: jax.Array, d: jax.Array) -> jax.Array:
+    """``x[:, d]`` for ``x`` ``[batch, window, ...]`` and a traced scalar index ``d``."""
+    return jax.lax.dynamic_index_in_dim(x, d, axis=1, keepdims=False)
 
 
 def make_agent(config: AgentConfig) -> Agent:
@@ -134,15 +139,30 @@ def make_agent(config: AgentConfig) -> Agent:
             step=jnp.zeros((), jnp.int32),
         )
 
+    def aligned_index(state: AgentState, batch: Batch) -> tuple[jax.Array, jax.Array]:
+        """BPQL's look-ahead d (int32, where ``state.pmf`` has its one) and the windows valid up to it [B].
+
+        A window is valid when no episode ends at indices 0..d-1.
+        """
+        w = batch["reward"].shape[1]
+        if state.pmf.shape[0] != w:
+            raise ValueError(f"batch window {w} does not match the pmf length {state.pmf.shape[0]}")
+        d = jnp.argmax(state.pmf).astype(jnp.int32)
+        before_d = jnp.arange(w) < d
+        valid = jnp.prod(jnp.where(before_d, 1.0 - batch["episode_end"], 1.0), axis=1)
+        return d, valid
+
     def aligned_critic_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         """BPQL: Q(o_{t+d}, a_t) <- r_{t+d} + gamma (Q'(o_{t+d+1}, a') - alpha log pi(a'|x_{t+1})).
 
         With a delay of d steps the observation the agent sees at t + d is the
         state a_t was applied in, and the reward it gets then is a_t's; the next
         action is sampled from the policy on the augmented state x_{t+1}.
-        Windows with an episode end before index d are masked out.
+        Windows with an episode end before index d are masked out. d is the
+        index of ``state.pmf``'s one (data, not shape), so runs with different
+        d share one program, their windows padded to the largest d + 1.
         """
-        d = batch["reward"].shape[1] - 1
+        d, valid = aligned_index(state, batch)
         action = batch["action"][:, 0]
         with jax.named_scope("target_pass"):  # scopes: profiles attribute device time per phase
             alpha = jnp.exp(state.log_alpha)
@@ -152,13 +172,14 @@ def make_agent(config: AgentConfig) -> Agent:
             next_action, next_log_prob = sample_tanh_gaussian(
                 key, *target_pass_policy.apply(state.policy_params,
                                                actor_input(batch["next_obs"][:, 0], next_history)))
-            next_q, _ = target_pass_critic.apply(state.target_critic_params, batch["next_obs"][:, d], next_action)
+            next_q, _ = target_pass_critic.apply(state.target_critic_params, at_index(batch["next_obs"], d),
+                                                 next_action)
             next_value = jnp.min(next_q, axis=0) - alpha * next_log_prob
-            target = batch["reward"][:, d] + config.gamma * (1.0 - batch["terminal"][:, d]) * next_value
-            valid = jnp.prod(1.0 - batch["episode_end"][:, :d], axis=1)
+            target = at_index(batch["reward"], d) + config.gamma * (1.0 - at_index(batch["terminal"], d)) * next_value
+        critic_obs = at_index(batch["obs"], d)
 
         def loss_fn(params):
-            mean, std = critic.apply(params, batch["obs"][:, d], action)
+            mean, std = critic.apply(params, critic_obs, action)
             return losses.mse_critic_loss(mean, target, valid), (mean, std)
 
         return _apply_critic(state, loss_fn, target, valid)
@@ -233,9 +254,8 @@ def make_agent(config: AgentConfig) -> Agent:
         policy_obs, critic_obs = actor_input(obs, history), critic_input(obs, history)
         valid = None
         if spec.aligned_critic:  # a_t acts on the state seen d steps later
-            d = batch["reward"].shape[1] - 1
-            critic_obs = batch["obs"][:, d]
-            valid = jnp.prod(1.0 - batch["episode_end"][:, :d], axis=1)
+            d, valid = aligned_index(state, batch)
+            critic_obs = at_index(batch["obs"], d)
 
         def loss_fn(params):
             new_action, log_prob = sample_tanh_gaussian(key, *policy.apply(params, policy_obs))

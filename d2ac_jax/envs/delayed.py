@@ -58,6 +58,7 @@ class DelayQueues:
     key: jax.Array  # PRNG key for the delays
     obs_pmf: jax.Array  # [Lo] the observation delay pmf, zero-padded (data: sweeps vmap over it)
     action_pmf: jax.Array  # [La] the action delay pmf, zero-padded
+    history_used: jax.Array  # [] int32 newest action-history slots this run fills (default its max total delay)
 
 
 @struct.dataclass
@@ -68,8 +69,9 @@ class DelayedState:
     float32), ``obs_age`` (int32 steps since it was sent), ``action_history``
     (``[M, act_dim]`` last M actions the agent sent, oldest first, M = obs max
     delay + action max delay; with rings padded for a delay sweep, M is the
-    padded one and the slots older than this run's own max total delay hold
-    zeros, so each run's history is the one its own unpadded env would give),
+    padded one and the slots older than this run's own max total delay (or
+    ``reset``'s ``history_used``) hold zeros, so each run's history is the one
+    its own unpadded env would give),
     ``applied_action`` (``[act_dim]`` what the inner env applied at the last
     step) and ``steps`` (int32 agent steps).
     """
@@ -168,14 +170,21 @@ class DelayedEnv:
         """The pmf of observation + action delay (the SDR window of the learner)."""
         return delays_lib.joint(self.obs_delay, self.action_delay)
 
-    def reset(self, rng: jax.Array, obs_pmf: jax.Array | None = None,
-              action_pmf: jax.Array | None = None) -> DelayedState:
-        """A fresh episode; ``obs_pmf``/``action_pmf`` (padded) override the default delays."""
+    def reset(self, rng: jax.Array, obs_pmf: jax.Array | None = None, action_pmf: jax.Array | None = None,
+              history_used: jax.Array | int | None = None) -> DelayedState:
+        """A fresh episode; ``obs_pmf``/``action_pmf`` (padded) override the default delays.
+
+        ``history_used``: how many of the newest action-history slots to fill
+        (default: the run's own max total delay, from the pmfs; all of them
+        with an explicit ``history_length``). A learner that feeds its network
+        fewer past actions than the max delay (BPQL: the mean delay) sets it,
+        so that a run padded for a sweep sees its own history.
+        """
         inner_key, delay_key = jax.random.split(rng)
-        return self.reset_from(self.env.reset(inner_key), delay_key, obs_pmf, action_pmf)
+        return self.reset_from(self.env.reset(inner_key), delay_key, obs_pmf, action_pmf, history_used)
 
     def reset_from(self, inner: State, key: jax.Array, obs_pmf: jax.Array | None = None,
-                   action_pmf: jax.Array | None = None) -> DelayedState:
+                   action_pmf: jax.Array | None = None, history_used: jax.Array | int | None = None) -> DelayedState:
         """A fresh delayed state around an already reset inner state."""
         lo = self.max_obs_delay + 1
         la = self.max_action_delay + 1
@@ -183,6 +192,9 @@ class DelayedEnv:
         action_pmf = self._action_pmf if action_pmf is None else jnp.asarray(action_pmf, jnp.float32)
         if obs_pmf.shape != (lo,) or action_pmf.shape != (la,):
             raise ValueError(f"pmfs of shapes {obs_pmf.shape}/{action_pmf.shape} do not fit rings of {lo}/{la}")
+        if history_used is None:
+            history_used = (delays_lib.joint_max_delay(obs_pmf, action_pmf) if self._history_length is None
+                            else self.history_length)
         obs = jnp.asarray(inner.obs)
         zero_f = jnp.zeros((), jnp.float32)
         zero_i = jnp.zeros((), jnp.int32)
@@ -206,6 +218,7 @@ class DelayedEnv:
             key=key,
             obs_pmf=obs_pmf,
             action_pmf=action_pmf,
+            history_used=jnp.asarray(history_used, jnp.int32),
         )
         info = {
             "terminated": terminated,
@@ -272,10 +285,8 @@ class DelayedEnv:
         shown_truncated = truncated[shown]
         history = state.info["action_history"]
         if history.shape[0] > 0:
-            # Rings padded for a delay sweep: the run fills only its own max total delay's slots.
-            used = (delays_lib.joint_max_delay(q.obs_pmf, q.action_pmf) if self._history_length is None
-                    else history.shape[0])
-            history = delays_lib.shift_history(history, action, used)
+            # Rings padded for a delay sweep: the run fills only its own slots (see reset's history_used).
+            history = delays_lib.shift_history(history, action, q.history_used)
 
         queues = DelayQueues(
             obs=obs_ring,
@@ -295,6 +306,7 @@ class DelayedEnv:
             key=key,
             obs_pmf=q.obs_pmf,
             action_pmf=q.action_pmf,
+            history_used=q.history_used,
         )
         info = {
             "terminated": shown_terminated,

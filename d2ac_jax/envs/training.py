@@ -78,18 +78,21 @@ class TrainingEnv:
     def action_delay(self):
         return self.env.action_delay
 
-    def reset(self, rng: jax.Array, obs_pmf: jax.Array | None = None,
-              action_pmf: jax.Array | None = None) -> AutoResetState:
-        """``num_envs`` fresh envs; optional padded pmfs (one pair for all envs) override the delays."""
+    def reset(self, rng: jax.Array, obs_pmf: jax.Array | None = None, action_pmf: jax.Array | None = None,
+              history_used: jax.Array | int | None = None) -> AutoResetState:
+        """``num_envs`` fresh envs; optional padded pmfs (one pair for all envs) override the delays.
+
+        ``history_used``: see :meth:`DelayedEnv.reset`; auto-resets keep it.
+        """
         keys = jax.random.split(rng, self.num_envs)
-        state = jax.vmap(lambda k: self.env.reset(k, obs_pmf, action_pmf))(keys)
+        state = jax.vmap(lambda k: self.env.reset(k, obs_pmf, action_pmf, history_used))(keys)
         return AutoResetState(env=state, first_inner=state.inner, final_obs=state.obs)
 
     def step(self, state: AutoResetState, action: jax.Array) -> AutoResetState:
         """Steps all envs with ``action`` ``[num_envs, act_dim]``; resets the finished."""
         stepped = jax.vmap(self.env.step)(state.env, action)
         fresh = jax.vmap(self.env.reset_from)(state.first_inner, stepped.queues.key, stepped.queues.obs_pmf,
-                                              stepped.queues.action_pmf)
+                                              stepped.queues.action_pmf, stepped.queues.history_used)
         # The reset replaces the queues and physics but not what this step reported.
         fresh = fresh.replace(reward=stepped.reward, done=stepped.done, metrics=stepped.metrics,
                               info={**fresh.info, "terminated": stepped.info["terminated"],
