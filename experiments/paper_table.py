@@ -16,7 +16,9 @@ has not been measured yet; ``--min-left`` below assumes one fits in 500 s.)
 A program's checkpoints hold its replay buffers (16 x 1e6 transitions),
 so resume it on the machine that wrote them; on a machine that does not keep
 them between commands, ``--min-left`` (above: 500 s of the command's 560)
-makes a command start only the programs it can finish.
+makes a command start only the programs it can finish. If one whole
+program does not fit a command, ``--delays-per-program 2`` splits each into
+two programs of 8 runs (the table and plots merge the parts).
 
 Each (env, algorithm) is ONE training program: every delay setting and seed
 runs side by side (``python -m d2ac_jax.train --delays ...``), in its own run
@@ -81,9 +83,19 @@ QUICK = dict(envs=("point",), algos=("d2ac", "sac"), delays=("constant:1", "gamm
                     "--set", "critic_lr=0.001", "--set", "policy_lr=0.001", "--set", "init_log_alpha=-2.0"])
 
 
-def run_groups(envs, algos, delays) -> list[tuple[str, str, tuple[str, ...], str]]:
-    """``(env, algo, delays, run dir name)`` per training program."""
-    return [(env, algo, tuple(delays), f"{env}_{algo}") for env in envs for algo in algos]
+def run_groups(envs, algos, delays, per_program: int | None = None) -> list[tuple[str, str, tuple[str, ...], str]]:
+    """``(env, algo, delays, run dir name)`` per training program.
+
+    Every delay of an (env, algorithm) in one program, or, with
+    ``per_program``, in consecutive parts of that many delays (run dirs
+    ``<env>_<algo>_part<i>``): smaller programs for a machine whose command
+    limit one whole program would not fit.
+    """
+    delays = tuple(delays)
+    n = len(delays) if not per_program or per_program >= len(delays) else per_program
+    parts = [delays[i:i + n] for i in range(0, len(delays), n)]
+    return [(env, algo, part, f"{env}_{algo}" if len(parts) == 1 else f"{env}_{algo}_part{i + 1}")
+            for env in envs for algo in algos for i, part in enumerate(parts)]
 
 
 def _summary(run_dir: str) -> dict | None:
@@ -251,6 +263,8 @@ def main(argv=None) -> int:
     p.add_argument("--algos", default=",".join(ALGOS))
     p.add_argument("--delays", default=",".join(DELAYS))
     p.add_argument("--seeds", type=int, default=4)
+    p.add_argument("--delays-per-program", type=int, metavar="N",
+                   help="split each (env, algorithm) into programs of N delays (default: all in one)")
     p.add_argument("--total-steps", type=int, help="env steps per run (default: the env config's)")
     p.add_argument("--time-limit", type=float, help="seconds for this invocation; resumable")
     p.add_argument("--min-left", type=float, default=60.0,
@@ -275,7 +289,9 @@ def main(argv=None) -> int:
         except ValueError as e:
             p.error(str(e))
     os.makedirs(args.out, exist_ok=True)
-    groups = run_groups(envs, algos, delays)
+    if args.delays_per_program is not None and args.delays_per_program < 1:
+        p.error("--delays-per-program must be >= 1")
+    groups = run_groups(envs, algos, delays, args.delays_per_program)
     done = True
     if not args.table_only:
         done = train_groups(groups, args.out, seeds, total, extra, args.time_limit, args.min_left)

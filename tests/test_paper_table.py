@@ -23,6 +23,16 @@ def test_one_program_per_env_and_algorithm():
     assert len(means) > 1  # the paper's delays do differ in BPQL's d: one program must hold several
 
 
+@pytest.mark.parametrize("per_program,parts", [(2, 2), (3, 2), (1, 4), (4, 1), (9, 1)])
+def test_delays_split_into_programs_cover_each_delay_once(per_program, parts):
+    groups = paper_table.run_groups(["hopper"], ["sac"], paper_table.DELAYS, per_program)
+    assert len(groups) == parts
+    assert [d for _, _, ds, _ in groups for d in ds] == list(paper_table.DELAYS)
+    assert all(len(ds) <= per_program for _, _, ds, _ in groups)
+    names = [name for *_, name in groups]
+    assert len(set(names)) == parts and (parts > 1 or names == ["hopper_sac"])
+
+
 def test_bold_within_one_sem_of_best_and_beats_rule():
     cell = {"d2ac": (100.0, 10.0, 4, 0), "sac": (91.0, 3.0, 4, 0), "dsac": (89.0, 50.0, 4, 0)}
     assert paper_table.bold_set(cell) == {"d2ac", "sac"}  # 91 >= 100 - 10 > 89
