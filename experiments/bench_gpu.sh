@@ -20,6 +20,9 @@
 #   profile   where a d2ac update's device time goes, 1 and 8 seeds, by phase (profile_update.py;
 #             no CUDA graphs, so that every kernel names its HLO op)                       (80)
 #   profileit the trainer's whole d2ac iteration at 4096 envs x 204 updates, 1 seed, by phase (120)
+#   e2ed2ac   ours d2ac alone at 4096 x 204, a fresh process: the baseline of autotune0    (150)
+#   autotune0 the same with XLA's GEMM autotuning off (--xla_gpu_autotune_level=0): start-up
+#             and steady state, for the cold-start 1-seed target                          (150)
 #   cublaslt  d2ac updates with --xla_gpu_enable_cublaslt=true (fused bias+GELU epilogues) (60)
 #   triton    d2ac updates with --xla_gpu_triton_gemm_any=true (elementwise ops fused into gemms) (60)
 #   bf16      d2ac updates with the target pass in bfloat16 (config target_dtype)           (60)
@@ -88,6 +91,10 @@ step() {
                --seeds 1,8 --updates 100 --json "$out/profile.json" ;;
     profileit) XLA_FLAGS=--xla_gpu_enable_command_buffer= run profileit 120 $py "$here/profile_update.py" \
                  --algo d2ac --seeds "" --iteration 4096x204 --iterations 10 --json "$out/profileit.json" ;;
+    e2ed2ac) run e2ed2ac 150 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers d2ac \
+               --json "$out/e2ed2ac.json" ;;
+    autotune0) XLA_FLAGS=--xla_gpu_autotune_level=0 run autotune0 150 $py "$here/bench.py" --gpu --only e2e \
+                 --e2e 4096x204 --trainers d2ac --json "$out/autotune0.json" ;;
     cublaslt) XLA_FLAGS=--xla_gpu_enable_cublaslt=true d2ac_updates cublaslt ;;
     triton) XLA_FLAGS=--xla_gpu_triton_gemm_any=true d2ac_updates triton ;;
     cli) local t0 run_dir=/tmp/d2ac_cli_run extra status
@@ -110,7 +117,7 @@ step() {
 for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
-    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile profileit cublaslt \
+    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile profileit e2ed2ac autotune0 cublaslt \
              triton bf16 ltbf16 env cli; do step $t; done
   else
     step "$s"
