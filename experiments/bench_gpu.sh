@@ -20,6 +20,7 @@
 #   profile   where a d2ac update's device time goes, 1 and 8 seeds, by phase (profile_update.py;
 #             no CUDA graphs, so that every kernel names its HLO op)                       (80)
 #   profileit the trainer's whole d2ac iteration at 4096 envs x 204 updates, 1 seed, by phase (120)
+#   profileit8 the same with 8 vmapped seeds (4096 envs each), for the 8-seed target       (150)
 #   e2ed2ac   ours d2ac alone at 4096 x 204, a fresh process: the baseline of autotune0    (150)
 #   autotune0 the same with XLA's GEMM autotuning off (--xla_gpu_autotune_level=0): start-up
 #             and steady state, for the cold-start 1-seed target                          (150)
@@ -91,6 +92,9 @@ step() {
                --seeds 1,8 --updates 100 --json "$out/profile.json" ;;
     profileit) XLA_FLAGS=--xla_gpu_enable_command_buffer= run profileit 120 $py "$here/profile_update.py" \
                  --algo d2ac --seeds "" --iteration 4096x204 --iterations 10 --json "$out/profileit.json" ;;
+    profileit8) XLA_FLAGS=--xla_gpu_enable_command_buffer= run profileit8 150 $py "$here/profile_update.py" \
+                  --algo d2ac --seeds "" --iteration 4096x204 --iteration-seeds 8 --iterations 5 \
+                  --json "$out/profileit8.json" ;;
     e2ed2ac) run e2ed2ac 150 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers d2ac \
                --json "$out/e2ed2ac.json" ;;
     autotune0) XLA_FLAGS=--xla_gpu_autotune_level=0 run autotune0 150 $py "$here/bench.py" --gpu --only e2e \
@@ -117,7 +121,7 @@ step() {
 for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
-    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile profileit e2ed2ac autotune0 cublaslt \
+    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile profileit profileit8 e2ed2ac autotune0 cublaslt \
              triton bf16 ltbf16 env cli; do step $t; done
   else
     step "$s"

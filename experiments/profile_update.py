@@ -161,8 +161,11 @@ def profile(algo: str, delay: str, seeds: int, n: int, hidden, log_dir: str, top
             "xla_flops_loop_body": cost.get("flops"), "xla_bytes_loop_body": cost.get("bytes accessed")}
 
 
-def profile_iteration(algo: str, delay: str, num_envs: int, upd: int, iters: int, log_dir: str, top: int) -> dict:
-    """The trainer's whole iteration (env step, buffer insert, ``upd`` updates), one seed, as the trainer runs it.
+def profile_iteration(algo: str, delay: str, num_envs: int, upd: int, iters: int, log_dir: str, top: int,
+                      seeds: int = 1) -> dict:
+    """The trainer's whole iteration (env step, buffer insert, ``upd`` updates) as the trainer runs it.
+
+    ``seeds`` runs are vmapped (``num_envs`` envs each), as ``--seeds`` trains them.
 
     Compiles a chunk of ``iters`` iterations of the benchmark's hopper run
     (``bench.bench_config``: batch 256, 3 x 256, 1e6 buffer), runs it twice
@@ -174,8 +177,8 @@ def profile_iteration(algo: str, delay: str, num_envs: int, upd: int, iters: int
     from d2ac_jax.trainer import make_train
 
     cfg = bench.bench_config({"hidden": (256, 256, 256), "buffer": 1_000_000, "unroll": 1}, algo, delay,
-                             num_envs, upd)
-    sweep = make_sweep(make_train(cfg), 1, iters)
+                             num_envs, upd, seeds)
+    sweep = make_sweep(make_train(cfg), seeds, iters)
     t0 = time.perf_counter()
     state, run, _ = sweep.init_and_compile(sweep.run_keys(cfg.seed))
     for _ in range(2):
@@ -192,7 +195,8 @@ def profile_iteration(algo: str, delay: str, num_envs: int, upd: int, iters: int
     jax.profiler.stop_trace()
     kernels = device_kernels(read_trace(log_dir))
     r = summarise(kernels, phase_of_instructions(run.as_text()), iters, top)
-    return {"algo": algo, "delay": delay, "num_envs": num_envs, "updates_per_step": upd, "iterations": iters,
+    return {"algo": algo, "delay": delay, "seeds": seeds, "num_envs": num_envs, "updates_per_step": upd,
+            "iterations": iters,
             "startup_s": startup, "wall_ms_per_iteration": wall * 1e3, **r}
 
 
@@ -252,8 +256,9 @@ def main(argv=None):
     p.add_argument("--hidden", default="256,256,256")
     p.add_argument("--top", type=int, default=15)
     p.add_argument("--iteration", metavar="ENVSxUPDATES",
-                   help="also profile the trainer's whole iteration at this size, one seed (e.g. 4096x204)")
+                   help="also profile the trainer's whole iteration at this size per seed (e.g. 4096x204)")
     p.add_argument("--iterations", type=int, default=20, help="iterations per chunk for --iteration")
+    p.add_argument("--iteration-seeds", type=int, default=1, help="vmapped seeds for --iteration")
     p.add_argument("--trace-dir", help="keep the raw traces here (default: a temporary folder)")
     p.add_argument("--json")
     args = p.parse_args(argv)
@@ -275,9 +280,11 @@ def main(argv=None):
     if args.iteration:
         num_envs, upd = map(int, args.iteration.lower().split("x"))
         log_dir = os.path.join(args.trace_dir, f"{args.algo}_iteration") if args.trace_dir else tempfile.mkdtemp()
-        r = profile_iteration(args.algo, args.delay, num_envs, upd, args.iterations, log_dir, args.top)
+        r = profile_iteration(args.algo, args.delay, num_envs, upd, args.iterations, log_dir, args.top,
+                              args.iteration_seeds)
         results.append(r)
-        print(f"\n## {args.algo}, {args.delay}, one seed, the trainer's iteration at {num_envs} envs x {upd} updates "
+        print(f"\n## {args.algo}, {args.delay}, {args.iteration_seeds} seed(s), the trainer's iteration at {num_envs} "
+              f"envs x {upd} updates per seed "
               f"({args.iterations} iterations a chunk; start-up {r['startup_s']:.0f} s)")
         print(f"wall {r['wall_ms_per_iteration']:.2f} ms/iteration; device busy {fmt(r['busy_us'], '.0f')} us; "
               f"kernel time {fmt(r['kernel_us'], '.0f')} us; {fmt(r['kernels'], '.0f')} kernels/iteration")
