@@ -162,14 +162,14 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         raise ValueError(f"the env keeps {env.env.history_length} past actions, the agent needs "
                          f"{agent_config.history_size}")
     table_rows = [env.env.padded_pmfs(c.obs_delay, c.action_delay) for c in settings]
+    obs_pmf = jnp.stack([r[0] for r in table_rows])
+    action_pmf = jnp.stack([r[1] for r in table_rows])
     # Action-history slots each run fills: its max total delay (from the same pmfs as the env's),
     # and with a history-fed learner at most the number its own networks read (BPQL's actor:
     # round(mean delay) < max delay), so that each run of a sweep sees what it would alone.
-    max_total = jnp.asarray([delays_lib.joint_max_delay(o, a) for o, a in table_rows])
+    max_total = jax.vmap(delays_lib.joint_max_delay)(obs_pmf, action_pmf)
     networks_read = jnp.asarray([max(a.actor_history, a.critic_history) for a in per_setting], jnp.int32)
     history_used = jnp.minimum(max_total, networks_read) if augmented else max_total
-    obs_pmf = jnp.stack([r[0] for r in table_rows])
-    action_pmf = jnp.stack([r[1] for r in table_rows])
     delay_table = DelayTable(
         names=tuple(f"{c.obs_delay}+{c.action_delay}" for c in settings),
         obs_pmf=obs_pmf,

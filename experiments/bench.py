@@ -91,21 +91,30 @@ def bench_config(s, algo, delay, num_envs, upd, seeds=1, buffer_size=None) -> Tr
                        hidden=s["hidden"], num_seeds=seeds, update_unroll=s["unroll"])
 
 
-def ours_throughput(algo, delay, num_envs, upd, s, iters=None, seeds=1):
-    """(env steps/s per seed, updates/s per seed, start-up s, seconds per iteration)."""
-    iters = iters or max(10, 20_000 // upd)  # about 2e4 updates per timed chunk
-    cfg = bench_config(s, algo, delay, num_envs, upd, seeds)
+def start_run(cfg: TrainConfig, seeds: int, iters: int, sequential_start: bool = False):
+    """``(state, run, metrics, start-up s)``: ``cfg``'s ``seeds`` runs built, initialised, compiled
+    into a chunk of ``iters`` iterations and run through one chunk, as the trainer starts them.
+
+    ``run`` is the compiled chunk. Start-up counts all of it.
+    """
     t0 = time.perf_counter()
     sweep = make_sweep(make_train(cfg), seeds, iters)
     keys = sweep.run_keys(cfg.seed)
-    if s.get("sequential_start"):  # the CLI's start-up before init_and_compile: init done, then the chunk compiled
+    if sequential_start:  # the CLI's start-up before init_and_compile: init done, then the chunk compiled
         state = jax.block_until_ready(sweep.init(keys))
         run = sweep.run.lower(state).compile()
     else:  # as the trainer starts: the chunk program compiles alongside init
         state, run, _ = sweep.init_and_compile(keys)
     state, m = run(state)
     jax.block_until_ready(state)
-    startup = time.perf_counter() - t0
+    return state, run, m, time.perf_counter() - t0
+
+
+def ours_throughput(algo, delay, num_envs, upd, s, iters=None, seeds=1):
+    """(env steps/s per seed, updates/s per seed, start-up s, seconds per iteration)."""
+    iters = iters or max(10, 20_000 // upd)  # about 2e4 updates per timed chunk
+    cfg = bench_config(s, algo, delay, num_envs, upd, seeds)
+    state, run, _, startup = start_run(cfg, seeds, iters, s.get("sequential_start", False))
     t0 = time.perf_counter()
     state, m = run(state)
     jax.block_until_ready(state)

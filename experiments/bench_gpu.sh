@@ -68,6 +68,14 @@ d2ac_updates() {  # d2ac_updates NAME [ARGS...]: d2ac updates, 1 and 8 seeds, un
   local name=$1; shift
   run "$name" 60 $py "$here/bench_update.py" --algos d2ac --seeds 1,8 --updates 2000 --json "$out/$name.json" "$@"
 }
+d2ac_e2e() {  # d2ac_e2e NAME: ours d2ac alone at 4096 x 204 in a fresh process, under the caller's env (cap 150 s)
+  run "$1" 150 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers d2ac --json "$out/$1.json"
+}
+traced() {  # traced NAME CAP ARGS...: profile_update.py without CUDA graphs, so that every kernel names its HLO op
+  local name=$1 cap=$2; shift 2
+  XLA_FLAGS=--xla_gpu_enable_command_buffer= run "$name" "$cap" $py "$here/profile_update.py" --algo d2ac \
+    --json "$out/$name.json" "$@"
+}
 step() {
   case $1 in
     e2e4096) run e2e4096 300 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --json "$out/e2e4096.json" ;;
@@ -88,17 +96,11 @@ step() {
     paper1) run paper1 170 $py "$here/bench.py" --gpu --only paper --paper 4096x204 --paper-seeds 1 \
               --json "$out/paper1.json" ;;
     seeds) run seeds 230 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
-    profile) XLA_FLAGS=--xla_gpu_enable_command_buffer= run profile 80 $py "$here/profile_update.py" --algo d2ac \
-               --seeds 1,8 --updates 100 --json "$out/profile.json" ;;
-    profileit) XLA_FLAGS=--xla_gpu_enable_command_buffer= run profileit 120 $py "$here/profile_update.py" \
-                 --algo d2ac --seeds "" --iteration 4096x204 --iterations 10 --json "$out/profileit.json" ;;
-    profileit8) XLA_FLAGS=--xla_gpu_enable_command_buffer= run profileit8 150 $py "$here/profile_update.py" \
-                  --algo d2ac --seeds "" --iteration 4096x204 --iteration-seeds 8 --iterations 5 \
-                  --json "$out/profileit8.json" ;;
-    e2ed2ac) run e2ed2ac 150 $py "$here/bench.py" --gpu --only e2e --e2e 4096x204 --trainers d2ac \
-               --json "$out/e2ed2ac.json" ;;
-    autotune0) XLA_FLAGS=--xla_gpu_autotune_level=0 run autotune0 150 $py "$here/bench.py" --gpu --only e2e \
-                 --e2e 4096x204 --trainers d2ac --json "$out/autotune0.json" ;;
+    profile) traced profile 80 --seeds 1,8 --updates 100 ;;
+    profileit) traced profileit 120 --seeds "" --iteration 4096x204 --iterations 10 ;;
+    profileit8) traced profileit8 150 --seeds "" --iteration 4096x204 --iteration-seeds 8 --iterations 5 ;;
+    e2ed2ac) d2ac_e2e e2ed2ac ;;
+    autotune0) XLA_FLAGS=--xla_gpu_autotune_level=0 d2ac_e2e autotune0 ;;
     cublaslt) XLA_FLAGS=--xla_gpu_enable_cublaslt=true d2ac_updates cublaslt ;;
     triton) XLA_FLAGS=--xla_gpu_triton_gemm_any=true d2ac_updates triton ;;
     cli) local t0 run_dir=/tmp/d2ac_cli_run extra status

@@ -139,21 +139,24 @@ def hlo_op(kernel: dict) -> str:
     return ""
 
 
+def time_then_trace(step, state, log_dir: str) -> tuple:
+    """``(state, seconds, kernels)``: ``step(state) -> state`` run once timed, then once traced into ``log_dir``."""
+    t0 = time.perf_counter()
+    state = jax.block_until_ready(step(state))
+    seconds = time.perf_counter() - t0
+    jax.profiler.start_trace(log_dir)
+    state = jax.block_until_ready(step(state))
+    jax.profiler.stop_trace()
+    return state, seconds, device_kernels(read_trace(log_dir))
+
+
 def profile(algo: str, delay: str, seeds: int, n: int, hidden, log_dir: str, top: int) -> dict:
     fn, states, keys, compile_s, window = bench_update.compiled_updates(algo, delay, n, seeds, 256, hidden)
     cost = fn.cost_analysis() or {}
     cost = cost[0] if isinstance(cost, (list, tuple)) else cost
-    states = fn(states, keys)
-    jax.block_until_ready(states)
-    t0 = time.perf_counter()
-    states = fn(states, keys)
-    jax.block_until_ready(states)
-    wall = (time.perf_counter() - t0) / n
-    jax.profiler.start_trace(log_dir)
-    states = fn(states, keys)
-    jax.block_until_ready(states)
-    jax.profiler.stop_trace()
-    kernels = device_kernels(read_trace(log_dir))
+    states = jax.block_until_ready(fn(states, keys))
+    _, wall, kernels = time_then_trace(lambda s: fn(s, keys), states, log_dir)
+    wall /= n
     r = summarise(kernels, phase_of_instructions(fn.as_text()), n, top)
     return {"algo": algo, "seeds": seeds, "window": window, "updates": n, "compile_s": compile_s,
             "wall_us_per_update": wall * 1e6, **r,
@@ -168,32 +171,22 @@ def profile_iteration(algo: str, delay: str, num_envs: int, upd: int, iters: int
     ``seeds`` runs are vmapped (``num_envs`` envs each), as ``--seeds`` trains them.
 
     Compiles a chunk of ``iters`` iterations of the benchmark's hopper run
-    (``bench.bench_config``: batch 256, 3 x 256, 1e6 buffer), runs it twice
-    (the first chunk holds the warm-up), times the third and traces the fourth.
-    Per-iteration numbers are the chunk's divided by ``iters``.
+    (``bench.bench_config``: batch 256, 3 x 256, 1e6 buffer) as
+    ``bench.start_run`` starts it (init holds the warm-up), runs two chunks
+    untimed (start-up counts building, init, compilation and both), times the
+    third and traces the fourth. Per-iteration numbers are the chunk's divided
+    by ``iters``.
     """
     import bench
-    from d2ac_jax.sweep import make_sweep
-    from d2ac_jax.trainer import make_train
 
     cfg = bench.bench_config({"hidden": (256, 256, 256), "buffer": 1_000_000, "unroll": 1}, algo, delay,
                              num_envs, upd, seeds)
-    sweep = make_sweep(make_train(cfg), seeds, iters)
     t0 = time.perf_counter()
-    state, run, _ = sweep.init_and_compile(sweep.run_keys(cfg.seed))
-    for _ in range(2):
-        state, _ = run(state)
-    jax.block_until_ready(state)
+    state, run, _, _ = bench.start_run(cfg, seeds, iters)
+    state = jax.block_until_ready(run(state)[0])  # a second untimed chunk before the timed one
     startup = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    state, _ = run(state)
-    jax.block_until_ready(state)
-    wall = (time.perf_counter() - t0) / iters
-    jax.profiler.start_trace(log_dir)
-    state, _ = run(state)
-    jax.block_until_ready(state)
-    jax.profiler.stop_trace()
-    kernels = device_kernels(read_trace(log_dir))
+    _, wall, kernels = time_then_trace(lambda s: run(s)[0], state, log_dir)
+    wall /= iters
     r = summarise(kernels, phase_of_instructions(run.as_text()), iters, top)
     return {"algo": algo, "delay": delay, "seeds": seeds, "num_envs": num_envs, "updates_per_step": upd,
             "iterations": iters,

@@ -139,14 +139,19 @@ def make_agent(config: AgentConfig) -> Agent:
             step=jnp.zeros((), jnp.int32),
         )
 
+    def batch_shape(state: AgentState, batch: Batch) -> tuple[int, int]:
+        """``(batch, window)`` of ``batch``; its window must be the pmf's length."""
+        b, w = batch["reward"].shape
+        if state.pmf.shape[0] != w:
+            raise ValueError(f"batch window {w} does not match the pmf length {state.pmf.shape[0]}")
+        return b, w
+
     def aligned_index(state: AgentState, batch: Batch) -> tuple[jax.Array, jax.Array]:
         """BPQL's look-ahead d (int32, where ``state.pmf`` has its one) and the windows valid up to it [B].
 
         A window is valid when no episode ends at indices 0..d-1.
         """
-        w = batch["reward"].shape[1]
-        if state.pmf.shape[0] != w:
-            raise ValueError(f"batch window {w} does not match the pmf length {state.pmf.shape[0]}")
+        _, w = batch_shape(state, batch)
         d = jnp.argmax(state.pmf).astype(jnp.int32)
         before_d = jnp.arange(w) < d
         valid = jnp.prod(jnp.where(before_d, 1.0 - batch["episode_end"], 1.0), axis=1)
@@ -199,9 +204,7 @@ def make_agent(config: AgentConfig) -> Agent:
             return aligned_critic_step(state, batch, key)
         obs, action = batch["obs"][:, 0], batch["action"][:, 0]
         history = batch["history"][:, 0] if augmented else None
-        b, w = batch["reward"].shape
-        if state.pmf.shape[0] != w:
-            raise ValueError(f"batch window {w} does not match the pmf length {state.pmf.shape[0]}")
+        b, w = batch_shape(state, batch)
         with jax.named_scope("target_pass"):  # scopes: profiles attribute device time per phase
             alpha = jnp.exp(state.log_alpha)
             act_key, noise_key = jax.random.split(key)
