@@ -152,12 +152,16 @@ def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int, devices=
         # Same [1, ...] layout, unbatched program inside: a vmap would turn the
         # actor step's lax.cond into a select that runs both branches.
         def run_one(s):
-            s, m = trainer.run(jax.tree.map(lambda x: x[0], s), chunk_iterations)
+            one = jax.tree.map(lambda x: x[0], s)
+            s, m = trainer.run(one, chunk_iterations, one.agent.step)
             return jax.tree.map(lambda x: x[None], (s, m))
 
         run = jax.jit(run_one, donate_argnums=0)
     else:
-        run = jax.jit(jax.vmap(lambda s: trainer.run(s, chunk_iterations)), donate_argnums=0, **shard)
+        # The runs move in lockstep, so run 0's update count is every run's: passed
+        # unbatched, it lets the trainer place the actor step statically.
+        vmapped = jax.vmap(lambda s, start_step: trainer.run(s, chunk_iterations, start_step), in_axes=(0, None))
+        run = jax.jit(lambda s: vmapped(s, s.agent.step[0]), donate_argnums=0, **shard)
 
     def evaluator(delayed):
         fn = jax.vmap(make_evaluate(trainer, delayed=delayed))

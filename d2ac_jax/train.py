@@ -219,9 +219,6 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     console.print(f"[bold]d2ac-jax[/] {cfg.algo} on {cfg.env}, obs delay {obs_delays}, action delay "
                   f"{cfg.action_delay}; {runs_text} x {cfg.num_envs} envs on {sweep.devices} "
                   f"{device.platform} device(s) ({device.device_kind}), jax {jax.__version__}")
-    if runs > 1 and cfg.updates_per_step % cfg.policy_delay:
-        console.print(f"note: updates_per_step={cfg.updates_per_step} is not a multiple of policy_delay="
-                      f"{cfg.policy_delay}: under the run vmap every update also computes the actor step")
 
     progress_meta = {"iterations": 0, "wall_time": 0.0, "next_eval": 0, "next_checkpoint": cfg.checkpoint_every}
     t0 = time.time()
@@ -353,7 +350,9 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     finished = iterations >= sched.total_iterations and code == EXIT_OK
     summary = {"finished": finished, "env_steps": sched.env_steps(iterations), "updates": sched.updates(iterations),
                "wall_time_s": round(wall(), 1), "eval_return_per_seed": last_eval.get("per_seed"),
-               "eval_return": last_eval["text"], "config": cfg.to_dict()}
+               "eval_return": last_eval["text"], "config": cfg.to_dict(),
+               # Of this process (a resumed run's last part): results name the card and JAX.
+               "device": f"{device.device_kind} ({device.platform}) x {sweep.devices}", "jax": jax.__version__}
     if cfg.delay_sweep:
         summary["eval_return_per_delay"] = last_eval.get("per_delay")
     with open(os.path.join(out_dir, "summary.json"), "w") as f:

@@ -12,6 +12,10 @@ updates on sampled windows. Both are pure and vmap over seeds::
     run = jax.jit(jax.vmap(lambda s: trainer.run(s, 1000)), donate_argnums=0)
     state = init(jax.random.split(jax.random.key(0), 8))
     state, metrics = run(state)      # metrics: [8] per key
+
+(``sweep.make_sweep`` also passes the runs' shared update count unbatched,
+``trainer.run(s, n, start_step)``, which keeps an ``updates_per_step`` that is
+not a multiple of ``policy_delay`` from running the actor step on every update.)
 """
 
 from __future__ import annotations
@@ -90,46 +94,107 @@ def transition_row(env_state: AutoResetState, action: jax.Array, next_state: Aut
 
 
 def make_update_loop(agent: Agent, config: TrainConfig) -> Callable:
-    """``update_many(agent_state, sample, key) -> (agent_state, metrics)``: one iteration's updates.
+    """``update_many(agent_state, sample, key, start_step=None) -> (agent_state, metrics)``.
 
-    Runs ``config.updates_per_step`` updates in a ``lax.scan``, each on a
-    fresh batch ``sample(key)``; metrics are stacked per scan step. When
-    ``updates_per_step`` is a multiple of ``policy_delay`` every iteration
-    starts on a step that is a multiple of it, so the actor step's place is
-    known statically: each scan step runs ``policy_delay`` critic steps and
-    then the actor step, with no cond (a cond becomes a select running both
-    branches under a vmap over seeds). Same schedule as ``agent.update``,
-    which is used otherwise.
+    Runs one iteration's ``config.updates_per_step`` updates, each on a fresh
+    batch ``sample(key)``; the trainer sums the metrics. The actor step follows
+    every ``policy_delay``-th critic step (counted over the whole run), as in
+    ``agent.update``. Where that step falls in the iteration is placed without
+    a per-update ``lax.cond``, which a vmap over runs would turn into a select
+    that runs the actor step on every update:
+
+    - ``updates_per_step`` a multiple of ``policy_delay``: every iteration
+      starts on a multiple of it, so each scan step runs ``policy_delay``
+      critic steps and then the actor step.
+    - otherwise, with ``start_step`` ([] int32, critic updates done before this
+      iteration) given *unbatched*, as a sweep's lockstep runs share it: one
+      ``lax.switch`` on ``start_step % policy_delay`` picks the iteration's
+      static schedule (a switch on an unbatched index stays a switch under
+      vmap). It draws the same keys and batches as ``agent.update``.
+    - otherwise (``start_step`` None): ``agent.update`` per update, with its cond.
     """
     policy_delay = config.policy_delay
-    grouped = config.updates_per_step % policy_delay == 0
+    updates = config.updates_per_step
+    grouped = updates % policy_delay == 0
 
-    def update_many(agent_state: AgentState, sample: Callable[[jax.Array], dict], key: jax.Array):
-        def sample_batch(k):
-            with jax.named_scope("sample_batch"):  # so profiles attribute device time per phase
-                return sample(k)
+    def sample_batch(sample, k):
+        with jax.named_scope("sample_batch"):  # so profiles attribute device time per phase
+            return sample(k)
 
-        if not grouped:
-            def one(s, k):
-                sample_key, step_key = jax.random.split(k)
-                return agent.update(s, sample_batch(sample_key), step_key)
+    def update_many(agent_state: AgentState, sample: Callable[[jax.Array], dict], key: jax.Array,
+                    start_step: jax.Array | None = None):
+        if grouped:
+            def group(s, k):
+                keys = jax.random.split(k, 2 * policy_delay + 1)
+                critic_metrics = []
+                for i in range(policy_delay):
+                    batch = sample_batch(sample, keys[2 * i])
+                    s, m = agent.critic_step(s, batch, keys[2 * i + 1])
+                    critic_metrics.append(m)
+                s, actor_metrics = agent.actor_step(s, batch, keys[-1])
+                summed = jax.tree.map(lambda *x: sum(x), *critic_metrics)
+                return s, {**summed, **actor_metrics, "actor_updates": jnp.ones((), jnp.float32)}
 
-            return jax.lax.scan(one, agent_state, jax.random.split(key, config.updates_per_step),
+            return jax.lax.scan(group, agent_state, jax.random.split(key, updates // policy_delay),
                                 unroll=config.update_unroll)
 
-        def group(s, k):
-            keys = jax.random.split(k, 2 * policy_delay + 1)
-            critic_metrics = []
-            for i in range(policy_delay):
-                batch = sample_batch(keys[2 * i])
-                s, m = agent.critic_step(s, batch, keys[2 * i + 1])
-                critic_metrics.append(m)
-            s, actor_metrics = agent.actor_step(s, batch, keys[-1])
-            summed = jax.tree.map(lambda *x: sum(x), *critic_metrics)
-            return s, {**summed, **actor_metrics, "actor_updates": jnp.ones((), jnp.float32)}
+        if start_step is None:
+            def one(s, k):
+                sample_key, step_key = jax.random.split(k)
+                return agent.update(s, sample_batch(sample, sample_key), step_key)
 
-        return jax.lax.scan(group, agent_state, jax.random.split(key, config.updates_per_step // policy_delay),
-                            unroll=config.update_unroll)
+            return jax.lax.scan(one, agent_state, jax.random.split(key, updates), unroll=config.update_unroll)
+
+        keys = jax.random.split(key, updates)  # update j's key, as agent.update's path draws it
+
+        def step(s, k, with_actor: bool):
+            """agent.update on key ``k`` with its cond's outcome known: metrics as [] sums."""
+            sample_key, step_key = jax.random.split(k)
+            critic_key, actor_key = jax.random.split(step_key)
+            batch = sample_batch(sample, sample_key)
+            s, m = agent.critic_step(s, batch, critic_key)
+            if with_actor:
+                s, actor_m = agent.actor_step(s, batch, actor_key)
+            else:
+                actor_m = {name: jnp.zeros((), jnp.float32) for name in ACTOR_METRICS}
+            return s, {**m, **actor_m, "actor_updates": jnp.asarray(float(with_actor), jnp.float32)}
+
+        def add(a, b):
+            return jax.tree.map(jnp.add, a, b)
+
+        def schedule(phase: int):
+            # Update j is followed by an actor step iff (start_step + j + 1) % policy_delay == 0.
+            first = (policy_delay - 1 - phase) % policy_delay
+            head = min(first + 1, updates)  # updates up to and including the first actor step's
+            groups = (updates - head) // policy_delay
+            tail = updates - head - groups * policy_delay
+
+            def run(s):
+                total = None
+                for j in range(head):
+                    s, m = step(s, keys[j], with_actor=(j == first))
+                    total = m if total is None else add(total, m)
+                if groups:
+                    def group(s, ks):
+                        summed = None
+                        for i in range(policy_delay):
+                            s, m = step(s, ks[i], with_actor=(i == policy_delay - 1))
+                            summed = m if summed is None else add(summed, m)
+                        return s, summed
+
+                    grouped_keys = keys[head:head + groups * policy_delay]
+                    s, ms = jax.lax.scan(group, s, grouped_keys.reshape(groups, policy_delay, *keys.shape[1:]),
+                                         unroll=config.update_unroll)
+                    total = add(total, jax.tree.map(lambda x: jnp.sum(x, axis=0), ms))
+                for j in range(updates - tail, updates):
+                    s, m = step(s, keys[j], with_actor=False)
+                    total = add(total, m)
+                return s, total
+
+            return run
+
+        phase = jnp.asarray(start_step, jnp.int32) % policy_delay
+        return jax.lax.switch(phase, [schedule(r) for r in range(policy_delay)], agent_state)
 
     return update_many
 
@@ -223,24 +288,34 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
 
     update_many = make_update_loop(agent, config)
 
-    def iteration(state: TrainState, _):
+    def iteration(state: TrainState, start_step: jax.Array | None):
         key, act_key, update_key = jax.random.split(state.key, 3)
         action = agent.act(state.agent.policy_params, state.env.obs, act_key,
                            history=state.env.info["action_history"])
         state, episodes = env_step(state.replace(key=key), action)
 
         agent_state, metrics = update_many(
-            state.agent, lambda k: buffer_lib.sample(state.buffer, k, config.batch_size, window), update_key)
+            state.agent, lambda k: buffer_lib.sample(state.buffer, k, config.batch_size, window), update_key,
+            start_step)
         state = state.replace(agent=agent_state, iterations=state.iterations + 1)
         return state, (jax.tree.map(jnp.sum, metrics), episodes)
 
-    def run(state: TrainState, n_iterations: int) -> tuple[TrainState, dict]:
+    def run(state: TrainState, n_iterations: int, start_step: jax.Array | None = None) -> tuple[TrainState, dict]:
         """``n_iterations`` (a Python int) iterations; returns chunk-mean metrics.
+
+        ``start_step`` ([] int32): ``state.agent.step``, passed unbatched by a
+        caller that vmaps lockstep runs (``sweep.make_sweep`` does), so that an
+        ``updates_per_step`` that is not a multiple of ``policy_delay`` keeps
+        the actor step off the updates that skip it (see ``make_update_loop``).
 
         ``episode_return`` is the mean agent return of the episodes that ended
         in the chunk (NaN if none did), under the stochastic training policy.
         """
-        state, (sums, episodes) = jax.lax.scan(iteration, state, None, length=n_iterations)
+        if start_step is None:
+            xs = None
+        else:  # the iterations' start steps: unbatched, as start_step is
+            xs = start_step + jnp.arange(n_iterations, dtype=jnp.int32) * config.updates_per_step
+        state, (sums, episodes) = jax.lax.scan(iteration, state, xs, length=n_iterations)
         sums = jax.tree.map(jnp.sum, sums)
         episodes = jax.tree.map(jnp.sum, episodes)
         updates = float(n_iterations * config.updates_per_step)

@@ -16,7 +16,7 @@
 #             peak is of this step only)                                                 (60)
 #   seqstart  f. the 1-seed paper row, its chunk compiled after init, not alongside       (170)
 #   paper1    f. the 1-seed paper row as the trainer starts (run right after seqstart)    (170)
-#   seeds     d. d2ac training with 1, 4, 16, 64 vmapped seeds                            (230)
+#   seeds     d. d2ac training with 1, 4, 16, 64 vmapped seeds                            (330)
 #   profile   where a d2ac update's device time goes, 1 and 8 seeds, by phase (profile_update.py;
 #             no CUDA graphs, so that every kernel names its HLO op)                       (80)
 #   profileit the trainer's whole d2ac iteration at 4096 envs x 204 updates, 1 seed, by phase (120)
@@ -28,6 +28,8 @@
 #   triton    d2ac updates with --xla_gpu_triton_gemm_any=true (elementwise ops fused into gemms) (60)
 #   bf16      d2ac updates with the target pass in bfloat16 (config target_dtype)           (60)
 #   ltbf16    cublaslt and bf16 together                                                  (60)
+#   schedule  odd updates_per_step under the run vmap: per-update cond vs shared phase, sac and
+#             d2ac, 16 runs x 13 updates (experiments/bench_schedule.py)                    (150)
 #   env       a. raw vs delayed env steps/s at 128, 1024 and 4096 envs                    (150)
 #   cli       f. the front door itself, `python -m d2ac_jax.train --env hopper --delay uniform`
 #             (1 seed, 1e6 updates, evaluations included), timed as a process; its logs are
@@ -95,7 +97,7 @@ step() {
                 --sequential-start --json "$out/seqstart.json" ;;
     paper1) run paper1 170 $py "$here/bench.py" --gpu --only paper --paper 4096x204 --paper-seeds 1 \
               --json "$out/paper1.json" ;;
-    seeds) run seeds 230 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
+    seeds) run seeds 330 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
     profile) traced profile 80 --seeds 1,8 --updates 100 ;;
     profileit) traced profileit 120 --seeds "" --iteration 4096x204 --iterations 10 ;;
     profileit8) traced profileit8 150 --seeds "" --iteration 4096x204 --iteration-seeds 8 --iterations 5 ;;
@@ -116,6 +118,8 @@ step() {
            "$out/cli/" 2>/dev/null ;;
     bf16) d2ac_updates bf16 --target-dtype bfloat16 ;;
     ltbf16) XLA_FLAGS=--xla_gpu_enable_cublaslt=true d2ac_updates ltbf16 --target-dtype bfloat16 ;;
+    schedule) run schedule 150 bash -c "$py $here/bench_schedule.py --algo sac --runs 16 && \
+                $py $here/bench_schedule.py --algo d2ac --runs 16" ;;
     env) run env 150 $py "$here/bench.py" --gpu --only env --json "$out/env.json" ;;
     *) echo "unknown step $1 (see the header)" >&2; exit 2 ;;
   esac
@@ -124,7 +128,7 @@ for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
     for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile profileit profileit8 e2ed2ac autotune0 cublaslt \
-             triton bf16 ltbf16 env cli; do step $t; done
+             triton bf16 ltbf16 schedule env cli; do step $t; done
   else
     step "$s"
   fi

@@ -11,8 +11,10 @@ At the issue's minimum of 2e5 updates per run (20 env steps per update):
 
 (16 runs per program, 4096 envs per vector step in all. One evaluation, 16
 runs x 10 episodes vmapped, runs until the longest episode has ended, so the
-curves get 9 points, not one per chunk. How long one program takes on a GPU
-has not been measured yet; ``--min-left`` below assumes one fits in 500 s.)
+curves get 9 points, not one per chunk. Measured: hopper x d2ac took about
+700 s on an H200 (611 s of training and evaluation, docs/RESULTS.md), more
+than one 10-minute command: run it twice back to back on one machine, which
+keeps the checkpoint, or split it with ``--delays-per-program 2``.)
 A program's checkpoints hold its replay buffers (16 x 1e6 transitions),
 so resume it on the machine that wrote them; on a machine that does not keep
 them between commands, ``--min-left`` (above: 500 s of the command's 560)
@@ -188,6 +190,27 @@ def beats(cell: dict, a: str = "d2ac", b: str = "sac") -> bool | None:
     return ma - mb > math.sqrt(sa**2 + sb**2)
 
 
+def programs_markdown(groups, out: str) -> str:
+    """One row per program (run directory): how far it got, and where it ran."""
+    lines = ["| program | status | env steps per run | updates per run | runs | training wall s | device |",
+             "|---|---|---|---|---|---|---|"]
+    for _, _, _, name in groups:
+        summary = _summary(os.path.join(out, name))
+        if summary is None:
+            lines.append(f"| {name} | not run | - | - | - | - | - |")
+            continue
+        cfg = summary.get("config", {})
+        runs = len(cfg.get("delay_sweep") or [1]) * cfg.get("num_seeds", 1)
+        lines.append(f"| {name} | {'finished' if summary.get('finished') else 'unfinished'} | "
+                     f"{summary['env_steps']:,} | {summary['updates']:,} | {runs} | {summary['wall_time_s']} | "
+                     f"{summary.get('device', 'not recorded')} |")
+    return "\n".join(lines) + "\n"
+
+
+def all_finished(groups, out: str) -> bool:
+    return all((_summary(os.path.join(out, name)) or {}).get("finished") for *_, name in groups)
+
+
 def markdown(results: dict, envs, algos, delays) -> str:
     lines = ["| Delay | Method | " + " | ".join(f"{e} (ours)" for e in envs) + " | "
              + " | ".join(f"{e} (paper)" for e in envs) + " |",
@@ -292,9 +315,9 @@ def main(argv=None) -> int:
     if args.delays_per_program is not None and args.delays_per_program < 1:
         p.error("--delays-per-program must be >= 1")
     groups = run_groups(envs, algos, delays, args.delays_per_program)
-    done = True
     if not args.table_only:
-        done = train_groups(groups, args.out, seeds, total, extra, args.time_limit, args.min_left)
+        train_groups(groups, args.out, seeds, total, extra, args.time_limit, args.min_left)
+    done = all_finished(groups, args.out)
     results = collect(groups, args.out)
     with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
         f.write("# Final evaluation return, mean ± s.e.m. over seeds\n\n")
@@ -302,6 +325,8 @@ def main(argv=None) -> int:
         if not done:
             f.write("**Not all runs have finished: numbers below are from the last evaluation so far.**\n\n")
         f.write(markdown(results, envs, algos, delays))
+        f.write("\n## Programs\n\n")
+        f.write(programs_markdown(groups, args.out))
     plot_curves(groups, args.out, envs, delays)
     print(f"{'all runs finished' if done else 'runs left: run again to continue'}; "
           f"table in {os.path.join(args.out, 'RESULTS.md')}")

@@ -59,10 +59,18 @@ def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
     # 61 s: the first program runs, the second is left for later (each needs >= 60 s of budget).
     assert paper_table.main(["--quick", "--out", out, "--time-limit", "61"]) == 3
     with open(os.path.join(out, "RESULTS.md")) as f:
-        assert "Not all runs have finished" in f.read()
+        text = f.read()
+    assert "Not all runs have finished" in text
+    assert "| point_d2ac | finished |" in text and "| point_sac | not run |" in text
+    # Redrawing the table alone still says what is missing.
+    assert paper_table.main(["--quick", "--out", out, "--table-only"]) == 3
+    assert "Not all runs have finished" in open(os.path.join(out, "RESULTS.md")).read()
     assert paper_table.main(["--quick", "--out", out]) == 0
     text = open(os.path.join(out, "RESULTS.md")).read()
     assert "Not all runs have finished" not in text
+    summary = paper_table._summary(os.path.join(out, "point_sac"))
+    assert f"| point_sac | finished | {summary['env_steps']:,} | {summary['updates']:,} | 4 |" in text
+    assert "(cpu) x 1 |" in text  # the device each program ran on
     finals = {name: paper_table.final_returns(os.path.join(out, name))[1] for name in ("point_d2ac", "point_sac")}
     for name, per_delay in finals.items():
         assert set(per_delay) == {"constant:1", "gamma"} and all(len(v) == 2 for v in per_delay.values())

@@ -92,6 +92,7 @@ def test_paper_table_command_parses(tmp_path):
     (args,) = commands("python experiments/paper_table.py")
     out = str(tmp_path / "paper")
     args = [out if a == "results/paper" else a for a in args]
-    assert paper_table.main(args + ["--table-only"]) == 0
+    assert paper_table.main(args + ["--table-only"]) == 3  # 3: runs left (none has run here)
     text = open(os.path.join(out, "RESULTS.md")).read()
+    assert "Not all runs have finished" in text and "| hopper_d2ac | not run |" in text
     assert "| Uniform | State Aug-MLP |" in text and "2827.3 ± 235.9" in text  # paper's hopper D2AC, uniform

@@ -61,3 +61,76 @@ def test_unrolled_update_scan_gives_the_same_state():
 def test_unroll_must_be_positive():
     with pytest.raises(ValueError, match="update_unroll"):
         _config(4, unroll=0)
+
+
+# An odd updates_per_step under a vmap over runs: the phase of each iteration
+# comes from the runs' shared, unbatched update count (as make_sweep passes it).
+
+def _odd_config(updates_per_step: int, policy_delay: int) -> TrainConfig:
+    return TrainConfig(env="point", algo="d2ac", obs_delay="constant:1", episode_length=10, num_envs=4,
+                       hidden=(16, 16), batch_size=16, buffer_size=400, warmup_steps=40,
+                       updates_per_step=updates_per_step, policy_delay=policy_delay)
+
+
+def _walk(jaxpr):
+    """Every equation of ``jaxpr`` and of the jaxprs nested in its equations' params."""
+    for eqn in jaxpr.eqns:
+        yield eqn
+        for value in eqn.params.values():
+            for sub in value if isinstance(value, (tuple, list)) else (value,):
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    yield from _walk(inner)
+
+
+def _leaves(tree):
+    """The tree's leaves as NumPy arrays (typed PRNG keys as their key data)."""
+    return [np.asarray(jax.random.key_data(x) if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key) else x)
+            for x in jax.tree.leaves(tree)]
+
+
+@functools.cache
+def _odd_runs(updates_per_step: int, policy_delay: int):
+    """(trainer, two runs' initial states stacked)."""
+    trainer = make_train(_odd_config(updates_per_step, policy_delay))
+    states = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.key(5), 2))
+    return trainer, states
+
+
+@pytest.mark.parametrize("updates_per_step,policy_delay", [(3, 2), (5, 3)])
+def test_switched_schedule_is_agent_updates_cond_schedule(updates_per_step, policy_delay):
+    """Per run, unbatched: the switch on the phase gives the state of agent.update's cond, over
+    iterations that start on every phase (3 x 2 and 5 x 3: phases 0, 1, 0 and 0, 2, 1)."""
+    trainer, states = _odd_runs(updates_per_step, policy_delay)
+    one = jax.tree.map(lambda x: x[0], states)
+    by_cond, m_cond = jax.jit(lambda s: trainer.run(s, ITERATIONS))(one)
+    by_switch, m_switch = jax.jit(lambda s: trainer.run(s, ITERATIONS, s.agent.step))(one)
+    critic_steps = ITERATIONS * updates_per_step
+    assert int(by_switch.agent.step) == critic_steps
+    assert _adam_count(by_switch.agent.policy_opt) == critic_steps // policy_delay
+    for a, b in zip(_leaves(by_cond), _leaves(by_switch)):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    for name in m_cond:
+        np.testing.assert_allclose(np.asarray(m_switch[name]), np.asarray(m_cond[name]), rtol=1e-5, atol=1e-6,
+                                   err_msg=name)
+
+
+def test_vmapped_runs_keep_the_switch_and_match_each_run_alone():
+    trainer, states = _odd_runs(3, 2)
+    vmapped = jax.vmap(lambda s, step: trainer.run(s, ITERATIONS, step), in_axes=(0, None))
+
+    def shared(s):
+        return vmapped(s, s.agent.step[0])
+
+    conds = [e for e in _walk(jax.make_jaxpr(shared)(states).jaxpr) if e.primitive.name == "cond"]
+    # One switch of 2 schedules per iteration, not one select per update (the cond path under vmap).
+    assert [len(e.params["branches"]) for e in conds] == [2]
+    no_shared = [e for e in _walk(jax.make_jaxpr(jax.vmap(lambda s: trainer.run(s, ITERATIONS)))(states).jaxpr)
+                 if e.primitive.name == "cond"]
+    assert no_shared == []  # its per-update cond became a select: the cost the switch avoids
+
+    together, _ = jax.jit(shared)(states)
+    for i in range(2):
+        alone, _ = jax.jit(lambda s: trainer.run(s, ITERATIONS, s.agent.step))(jax.tree.map(lambda x: x[i], states))
+        for a, b in zip(_leaves(alone), _leaves(together)):
+            np.testing.assert_allclose(a, b[i], rtol=1e-5, atol=1e-6)
