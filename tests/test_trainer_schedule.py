@@ -97,10 +97,11 @@ def _odd_runs(updates_per_step: int, policy_delay: int):
     return trainer, states
 
 
-@pytest.mark.parametrize("updates_per_step,policy_delay", [(3, 2), (5, 3)])
+@pytest.mark.parametrize("updates_per_step,policy_delay", [(3, 2), (5, 3), (2, 3)])
 def test_switched_schedule_is_agent_updates_cond_schedule(updates_per_step, policy_delay):
     """Per run, unbatched: the switch on the phase gives the state of agent.update's cond, over
-    iterations that start on every phase (3 x 2 and 5 x 3: phases 0, 1, 0 and 0, 2, 1)."""
+    iterations that start on every phase (3 x 2: phases 0, 1, 0; 5 x 3: 0, 2, 1; 2 x 3: 0, 2, 1,
+    fewer updates than policy_delay, so one iteration has no actor step)."""
     trainer, states = _odd_runs(updates_per_step, policy_delay)
     one = jax.tree.map(lambda x: x[0], states)
     by_cond, m_cond = jax.jit(lambda s: trainer.run(s, ITERATIONS))(one)
