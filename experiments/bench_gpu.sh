@@ -30,6 +30,8 @@
 #   ltbf16    cublaslt and bf16 together                                                  (60)
 #   schedule  odd updates_per_step under the run vmap: per-update cond vs shared phase, sac and
 #             d2ac, 16 runs x 13 updates (experiments/bench_schedule.py)                    (150)
+#   scaling1  the 8-GPU issue's sweep on the one GPU there is: weak (4 runs) and strong (8 runs)
+#             baselines of experiments/bench_scaling.py --gpu --devices 1                  (200)
 #   env       a. raw vs delayed env steps/s at 128, 1024 and 4096 envs                    (150)
 #   cli       f. the front door itself, `python -m d2ac_jax.train --env hopper --delay uniform`
 #             (1 seed, 1e6 updates, evaluations included), timed as a process; its logs are
@@ -120,6 +122,7 @@ step() {
     ltbf16) XLA_FLAGS=--xla_gpu_enable_cublaslt=true d2ac_updates ltbf16 --target-dtype bfloat16 ;;
     schedule) run schedule 150 bash -c "$py $here/bench_schedule.py --algo sac --runs 16 && \
                 $py $here/bench_schedule.py --algo d2ac --runs 16" ;;
+    scaling1) run scaling1 200 $py "$here/bench_scaling.py" --gpu --devices 1 --json "$out/scaling1.json" ;;
     env) run env 150 $py "$here/bench.py" --gpu --only env --json "$out/env.json" ;;
     *) echo "unknown step $1 (see the header)" >&2; exit 2 ;;
   esac
@@ -128,7 +131,7 @@ for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
     for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile profileit profileit8 e2ed2ac autotune0 cublaslt \
-             triton bf16 ltbf16 schedule env cli; do step $t; done
+             triton bf16 ltbf16 schedule scaling1 env cli; do step $t; done
   else
     step "$s"
   fi

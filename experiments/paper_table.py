@@ -11,10 +11,11 @@ At the issue's minimum of 2e5 updates per run (20 env steps per update):
 
 (16 runs per program, 4096 envs per vector step in all. One evaluation, 16
 runs x 10 episodes vmapped, runs until the longest episode has ended, so the
-curves get 9 points, not one per chunk. Measured: hopper x d2ac took about
-700 s on an H200 (611 s of training and evaluation, docs/RESULTS.md), more
-than one 10-minute command: run it twice back to back on one machine, which
-keeps the checkpoint, or split it with ``--delays-per-program 2``.)
+curves get 9 points, not one per chunk. Measured: hopper x d2ac took two
+commands on an H200, 536 s + 347 s (611 s of training and evaluation,
+docs/RESULTS.md), more than one 10-minute command: run it twice back to back
+on one machine, which keeps the checkpoint, or split it with
+``--delays-per-program 2``.)
 A program's checkpoints hold its replay buffers (16 x 1e6 transitions),
 so resume it on the machine that wrote them; on a machine that does not keep
 them between commands, ``--min-left`` (above: 500 s of the command's 560)
