@@ -201,6 +201,9 @@ def section_seeds(s, out):
                                       seeds=seeds)
         per_update = dt / s["seed_updates"]
         base = base or per_update
+        # Printed as it comes, so a run cut by a time limit keeps its rows.
+        print(f"  seeds {seeds}: {per_update * 1e6:,.0f} us per update (all seeds), {per_update / base:.2f}x 1 seed",
+              flush=True)
         rows.append([str(seeds), f"{per_update * 1e6:.0f}", f"{per_update / base:.2f}x",
                      f"{per_update * 1e6 / seeds:.0f}"])
         out.append({"section": "seeds", "seeds": seeds, "s_per_update": per_update})
