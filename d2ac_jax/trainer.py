@@ -110,7 +110,8 @@ def make_update_loop(agent: Agent, config: TrainConfig) -> Callable:
       iteration) given *unbatched*, as a sweep's lockstep runs share it: one
       ``lax.switch`` on ``start_step % policy_delay`` picks the iteration's
       static schedule (a switch on an unbatched index stays a switch under
-      vmap). It draws the same keys and batches as ``agent.update``.
+      vmap), each update ``agent.update`` with its cond's outcome given, so
+      with the same keys and batches as the per-update path below.
     - otherwise (``start_step`` None): ``agent.update`` per update, with its cond.
     """
     policy_delay = config.policy_delay
@@ -120,6 +121,9 @@ def make_update_loop(agent: Agent, config: TrainConfig) -> Callable:
     def sample_batch(sample, k):
         with jax.named_scope("sample_batch"):  # so profiles attribute device time per phase
             return sample(k)
+
+    def summed(metrics: list[dict]) -> dict:
+        return jax.tree.map(lambda *x: sum(x), *metrics)
 
     def update_many(agent_state: AgentState, sample: Callable[[jax.Array], dict], key: jax.Array,
                     start_step: jax.Array | None = None):
@@ -132,35 +136,19 @@ def make_update_loop(agent: Agent, config: TrainConfig) -> Callable:
                     s, m = agent.critic_step(s, batch, keys[2 * i + 1])
                     critic_metrics.append(m)
                 s, actor_metrics = agent.actor_step(s, batch, keys[-1])
-                summed = jax.tree.map(lambda *x: sum(x), *critic_metrics)
-                return s, {**summed, **actor_metrics, "actor_updates": jnp.ones((), jnp.float32)}
+                return s, {**summed(critic_metrics), **actor_metrics, "actor_updates": jnp.ones((), jnp.float32)}
 
             return jax.lax.scan(group, agent_state, jax.random.split(key, updates // policy_delay),
                                 unroll=config.update_unroll)
 
-        if start_step is None:
-            def one(s, k):
-                sample_key, step_key = jax.random.split(k)
-                return agent.update(s, sample_batch(sample, sample_key), step_key)
-
-            return jax.lax.scan(one, agent_state, jax.random.split(key, updates), unroll=config.update_unroll)
-
-        keys = jax.random.split(key, updates)  # update j's key, as agent.update's path draws it
-
-        def step(s, k, with_actor: bool):
-            """agent.update on key ``k`` with its cond's outcome known: metrics as [] sums."""
+        def one(s, k, with_actor=None):
+            """agent.update on update key ``k`` (its cond, or its known outcome ``with_actor``)."""
             sample_key, step_key = jax.random.split(k)
-            critic_key, actor_key = jax.random.split(step_key)
-            batch = sample_batch(sample, sample_key)
-            s, m = agent.critic_step(s, batch, critic_key)
-            if with_actor:
-                s, actor_m = agent.actor_step(s, batch, actor_key)
-            else:
-                actor_m = {name: jnp.zeros((), jnp.float32) for name in ACTOR_METRICS}
-            return s, {**m, **actor_m, "actor_updates": jnp.asarray(float(with_actor), jnp.float32)}
+            return agent.update(s, sample_batch(sample, sample_key), step_key, with_actor)
 
-        def add(a, b):
-            return jax.tree.map(jnp.add, a, b)
+        keys = jax.random.split(key, updates)
+        if start_step is None:
+            return jax.lax.scan(one, agent_state, keys, unroll=config.update_unroll)
 
         def schedule(phase: int):
             # Update j is followed by an actor step iff (start_step + j + 1) % policy_delay == 0.
@@ -170,26 +158,26 @@ def make_update_loop(agent: Agent, config: TrainConfig) -> Callable:
             tail = updates - head - groups * policy_delay
 
             def run(s):
-                total = None
+                metrics = []
                 for j in range(head):
-                    s, m = step(s, keys[j], with_actor=(j == first))
-                    total = m if total is None else add(total, m)
+                    s, m = one(s, keys[j], with_actor=(j == first))
+                    metrics.append(m)
                 if groups:
                     def group(s, ks):
-                        summed = None
+                        group_metrics = []
                         for i in range(policy_delay):
-                            s, m = step(s, ks[i], with_actor=(i == policy_delay - 1))
-                            summed = m if summed is None else add(summed, m)
-                        return s, summed
+                            s, m = one(s, ks[i], with_actor=(i == policy_delay - 1))
+                            group_metrics.append(m)
+                        return s, summed(group_metrics)
 
                     grouped_keys = keys[head:head + groups * policy_delay]
                     s, ms = jax.lax.scan(group, s, grouped_keys.reshape(groups, policy_delay, *keys.shape[1:]),
                                          unroll=config.update_unroll)
-                    total = add(total, jax.tree.map(lambda x: jnp.sum(x, axis=0), ms))
+                    metrics.append(jax.tree.map(lambda x: jnp.sum(x, axis=0), ms))
                 for j in range(updates - tail, updates):
-                    s, m = step(s, keys[j], with_actor=False)
-                    total = add(total, m)
-                return s, total
+                    s, m = one(s, keys[j], with_actor=False)
+                    metrics.append(m)
+                return s, summed(metrics)
 
             return run
 

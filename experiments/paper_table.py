@@ -121,7 +121,6 @@ def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: l
     from d2ac_jax import train as train_cli
 
     started = time.time()
-    all_done = True
     for env, algo, delays, name in groups:
         run_dir = os.path.join(out, name)
         summary = _summary(run_dir)
@@ -129,7 +128,6 @@ def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: l
             continue
         remaining = None if time_limit is None else time_limit - (time.time() - started)
         if remaining is not None and remaining < min_left:
-            all_done = False
             continue
         if os.path.exists(os.path.join(run_dir, "checkpoints")) and os.listdir(os.path.join(run_dir, "checkpoints")):
             args = ["--resume", run_dir]
@@ -148,9 +146,7 @@ def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: l
         code = train_cli.main(args)
         if code not in (0,):
             print(f"{name}: exit code {code}", flush=True)
-        summary = _summary(run_dir)
-        all_done &= bool(summary and summary.get("finished"))
-    return all_done
+    return all_finished(groups, out)
 
 
 def final_returns(run_dir: str) -> tuple[int, dict[str, list[float]]]:
@@ -316,9 +312,8 @@ def main(argv=None) -> int:
     if args.delays_per_program is not None and args.delays_per_program < 1:
         p.error("--delays-per-program must be >= 1")
     groups = run_groups(envs, algos, delays, args.delays_per_program)
-    if not args.table_only:
-        train_groups(groups, args.out, seeds, total, extra, args.time_limit, args.min_left)
-    done = all_finished(groups, args.out)
+    done = (all_finished(groups, args.out) if args.table_only else
+            train_groups(groups, args.out, seeds, total, extra, args.time_limit, args.min_left))
     results = collect(groups, args.out)
     with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
         f.write("# Final evaluation return, mean ± s.e.m. over seeds\n\n")

@@ -65,7 +65,7 @@ class Agent:
     """The learner's pure functions, built by :func:`make_agent`."""
 
     init: Callable[[jax.Array, jax.Array], AgentState] = struct.field(pytree_node=False)
-    update: Callable[[AgentState, Batch, jax.Array], tuple[AgentState, Metrics]] = struct.field(pytree_node=False)
+    update: Callable[..., tuple[AgentState, Metrics]] = struct.field(pytree_node=False)  # (state, batch, key[, with_actor])
     critic_step: Callable = struct.field(pytree_node=False)
     actor_step: Callable = struct.field(pytree_node=False)
     act: Callable[[Params, jax.Array, jax.Array], jax.Array] = struct.field(pytree_node=False)
@@ -285,12 +285,15 @@ def make_agent(config: AgentConfig) -> Agent:
             target_critic_params=polyak(state.target_critic_params, state.critic_params),
         ), metrics
 
-    def update(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
+    def update(state: AgentState, batch: Batch, key: jax.Array,
+               with_actor: bool | None = None) -> tuple[AgentState, Metrics]:
         """One critic step, and every ``policy_delay``-th one the actor step too.
 
         The actor step sits in a ``lax.cond`` on ``state.step``; under a vmap
-        over seeds that becomes a select and both branches run. Metrics of the
-        actor are zeros on steps without one, and ``actor_updates`` says which.
+        over seeds that becomes a select and both branches run. A caller that
+        knows the outcome (``with_actor``, a Python bool: the trainer's static
+        schedules) skips the cond; the keys are the same either way. Metrics of
+        the actor are zeros on steps without one, and ``actor_updates`` says which.
         """
         critic_key, actor_key = jax.random.split(key)
         state, metrics = critic_step(state, batch, critic_key)
@@ -299,8 +302,12 @@ def make_agent(config: AgentConfig) -> Agent:
             del b, k
             return s, {name: jnp.zeros((), jnp.float32) for name in ACTOR_METRICS}
 
-        do_actor = state.step % config.policy_delay == 0
-        state, actor_metrics = jax.lax.cond(do_actor, actor_step, skip, state, batch, actor_key)
+        if with_actor is None:
+            do_actor = state.step % config.policy_delay == 0
+            state, actor_metrics = jax.lax.cond(do_actor, actor_step, skip, state, batch, actor_key)
+        else:
+            do_actor = jnp.asarray(with_actor)
+            state, actor_metrics = (actor_step if with_actor else skip)(state, batch, actor_key)
         return state, {**metrics, **actor_metrics, "actor_updates": do_actor.astype(jnp.float32)}
 
     def act(policy_params: Params, obs: jax.Array, key: jax.Array, history: jax.Array | None = None) -> jax.Array:
