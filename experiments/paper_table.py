@@ -21,7 +21,8 @@ so resume it on the machine that wrote them; on a machine that does not keep
 them between commands, ``--min-left`` (above: 500 s of the command's 560)
 makes a command start only the programs it can finish. If one whole
 program does not fit a command, ``--delays-per-program 2`` splits each into
-two programs of 8 runs (the table and plots merge the parts).
+two programs of 8 runs (the table and plots merge the parts; later commands,
+with the flag or without, keep the layout they find in OUT).
 
 Each (env, algorithm) is ONE training program: every delay setting and seed
 runs side by side (``python -m d2ac_jax.train --delays ...``), in its own run
@@ -86,19 +87,54 @@ QUICK = dict(envs=("point",), algos=("d2ac", "sac"), delays=("constant:1", "gamm
                     "--set", "critic_lr=0.001", "--set", "policy_lr=0.001", "--set", "init_log_alpha=-2.0"])
 
 
-def run_groups(envs, algos, delays, per_program: int | None = None) -> list[tuple[str, str, tuple[str, ...], str]]:
+def run_groups(envs, algos, delays, per_program: int | None = None,
+               out: str | None = None) -> list[tuple[str, str, tuple[str, ...], str]]:
     """``(env, algo, delays, run dir name)`` per training program.
 
     Every delay of an (env, algorithm) in one program, or, with
     ``per_program``, in consecutive parts of that many delays (run dirs
     ``<env>_<algo>_part<i>``): smaller programs for a machine whose command
     limit one whole program would not fit.
+
+    With ``out``, an (env, algorithm) whose runs are already under ``out`` in
+    another layout keeps that layout (read from the first part's
+    ``config.yaml``), so that a table redrawn or a program continued without
+    the flag that made them neither misses those runs nor trains them twice.
     """
     delays = tuple(delays)
-    n = len(delays) if not per_program or per_program >= len(delays) else per_program
-    parts = [delays[i:i + n] for i in range(0, len(delays), n)]
-    return [(env, algo, part, f"{env}_{algo}" if len(parts) == 1 else f"{env}_{algo}_part{i + 1}")
-            for env in envs for algo in algos for i, part in enumerate(parts)]
+
+    def layout(env, algo, n):
+        parts = [delays[i:i + n] for i in range(0, len(delays), n)]
+        return [(env, algo, part, f"{env}_{algo}" if len(parts) == 1 else f"{env}_{algo}_part{i + 1}")
+                for i, part in enumerate(parts)]
+
+    requested = min(per_program or len(delays), len(delays))
+    groups = []
+    for env in envs:
+        for algo in algos:
+            found = _layout_on_disk(out, env, algo, delays) if out else None
+            chosen = layout(env, algo, requested if found is None else found)
+            if found is not None and found != requested:
+                names = ", ".join(g[3] for g in chosen)
+                print(f"{env} x {algo}: continuing the layout already in {out} ({names})", flush=True)
+            groups += chosen
+    return groups
+
+
+def _layout_on_disk(out: str, env: str, algo: str, delays: tuple[str, ...]) -> int | None:
+    """Delays per program of the runs of (env, algo) already under ``out``
+    (``len(delays)`` for one whole program); None when there are none, or
+    when they were made with other delays."""
+    import yaml
+
+    if os.path.exists(os.path.join(out, f"{env}_{algo}", "config.yaml")):
+        return len(delays)
+    first = os.path.join(out, f"{env}_{algo}_part1", "config.yaml")
+    if not os.path.exists(first):
+        return None
+    with open(first) as f:
+        part = tuple(yaml.safe_load(f).get("delay_sweep") or ())
+    return len(part) if part and part == delays[:len(part)] else None
 
 
 def _summary(run_dir: str) -> dict | None:
@@ -311,7 +347,7 @@ def main(argv=None) -> int:
     os.makedirs(args.out, exist_ok=True)
     if args.delays_per_program is not None and args.delays_per_program < 1:
         p.error("--delays-per-program must be >= 1")
-    groups = run_groups(envs, algos, delays, args.delays_per_program)
+    groups = run_groups(envs, algos, delays, args.delays_per_program, out=args.out)
     done = (all_finished(groups, args.out) if args.table_only else
             train_groups(groups, args.out, seeds, total, extra, args.time_limit, args.min_left))
     results = collect(groups, args.out)

@@ -33,6 +33,26 @@ def test_delays_split_into_programs_cover_each_delay_once(per_program, parts):
     assert len(set(names)) == parts and (parts > 1 or names == ["hopper_sac"])
 
 
+def _made(out, name, delay_sweep):
+    os.makedirs(out / name)
+    (out / name / "config.yaml").write_text("delay_sweep:\n" + "".join(f"- {d}\n" for d in delay_sweep))
+
+
+def test_layout_already_on_disk_is_kept(tmp_path):
+    """Runs made with --delays-per-program 2 are found (and continued) without the flag, and a whole
+    program is not split by it; parts made with other delays are not mistaken for this layout."""
+    D = paper_table.DELAYS
+    _made(tmp_path, "walker2d_sac_part1", D[:2])
+    _made(tmp_path, "hopper_sac", D)
+    _made(tmp_path, "hopper_d2ac_part1", ("uniform",))
+    groups = paper_table.run_groups(["walker2d", "hopper"], ["sac", "d2ac"], D, None, out=str(tmp_path))
+    assert groups == [("walker2d", "sac", D[:2], "walker2d_sac_part1"), ("walker2d", "sac", D[2:], "walker2d_sac_part2"),
+                      ("walker2d", "d2ac", D, "walker2d_d2ac"), ("hopper", "sac", D, "hopper_sac"),
+                      ("hopper", "d2ac", D, "hopper_d2ac")]
+    split = paper_table.run_groups(["hopper"], ["sac", "dsac"], D, 3, out=str(tmp_path))
+    assert [g[3] for g in split] == ["hopper_sac", "hopper_dsac_part1", "hopper_dsac_part2"]
+
+
 def test_bold_within_one_sem_of_best_and_beats_rule():
     cell = {"d2ac": (100.0, 10.0, 4, 0), "sac": (91.0, 3.0, 4, 0), "dsac": (89.0, 50.0, 4, 0)}
     assert paper_table.bold_set(cell) == {"d2ac", "sac"}  # 91 >= 100 - 10 > 89
