@@ -15,7 +15,8 @@ curves get 9 points, not one per chunk. Measured: hopper x d2ac took two
 commands on an H200, 536 s + 347 s (611 s of training and evaluation,
 docs/RESULTS.md), more than one 10-minute command: run it twice back to back
 on one machine, which keeps the checkpoint, or split it with
-``--delays-per-program 2``.)
+``--delays-per-program 2``. hopper x sac fit one command: 493 s, 378.6 s of
+training and evaluation.)
 A program's checkpoints hold its replay buffers (16 x 1e6 transitions),
 so resume it on the machine that wrote them; on a machine that does not keep
 them between commands, ``--min-left`` (above: 500 s of the command's 560)
