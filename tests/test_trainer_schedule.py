@@ -91,10 +91,13 @@ def _leaves(tree):
 
 @functools.cache
 def _odd_runs(updates_per_step: int, policy_delay: int):
-    """(trainer, two runs' initial states stacked)."""
+    """(trainer, two runs' initial states stacked, one run by agent.update's cond, one run by the
+    switch on its own step), the jitted runs shared by the tests so that each compiles once."""
     trainer = make_train(_odd_config(updates_per_step, policy_delay))
     states = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.key(5), 2))
-    return trainer, states
+    by_cond = jax.jit(lambda s: trainer.run(s, ITERATIONS))
+    by_switch = jax.jit(lambda s: trainer.run(s, ITERATIONS, s.agent.step))
+    return trainer, states, by_cond, by_switch
 
 
 @pytest.mark.parametrize("updates_per_step,policy_delay", [(3, 2), (5, 3), (2, 3)])
@@ -102,10 +105,10 @@ def test_switched_schedule_is_agent_updates_cond_schedule(updates_per_step, poli
     """Per run, unbatched: the switch on the phase gives the state of agent.update's cond, over
     iterations that start on every phase (3 x 2: phases 0, 1, 0; 5 x 3: 0, 2, 1; 2 x 3: 0, 2, 1,
     fewer updates than policy_delay, so one iteration has no actor step)."""
-    trainer, states = _odd_runs(updates_per_step, policy_delay)
+    _, states, run_by_cond, run_by_switch = _odd_runs(updates_per_step, policy_delay)
     one = jax.tree.map(lambda x: x[0], states)
-    by_cond, m_cond = jax.jit(lambda s: trainer.run(s, ITERATIONS))(one)
-    by_switch, m_switch = jax.jit(lambda s: trainer.run(s, ITERATIONS, s.agent.step))(one)
+    by_cond, m_cond = run_by_cond(one)
+    by_switch, m_switch = run_by_switch(one)
     critic_steps = ITERATIONS * updates_per_step
     assert int(by_switch.agent.step) == critic_steps
     assert _adam_count(by_switch.agent.policy_opt) == critic_steps // policy_delay
@@ -117,7 +120,7 @@ def test_switched_schedule_is_agent_updates_cond_schedule(updates_per_step, poli
 
 
 def test_vmapped_runs_keep_the_switch_and_match_each_run_alone():
-    trainer, states = _odd_runs(3, 2)
+    trainer, states, _, run_alone = _odd_runs(3, 2)
     vmapped = jax.vmap(lambda s, step: trainer.run(s, ITERATIONS, step), in_axes=(0, None))
 
     def shared(s):
@@ -132,6 +135,6 @@ def test_vmapped_runs_keep_the_switch_and_match_each_run_alone():
 
     together, _ = jax.jit(shared)(states)
     for i in range(2):
-        alone, _ = jax.jit(lambda s: trainer.run(s, ITERATIONS, s.agent.step))(jax.tree.map(lambda x: x[i], states))
+        alone, _ = run_alone(jax.tree.map(lambda x: x[i], states))
         for a, b in zip(_leaves(alone), _leaves(together)):
             np.testing.assert_allclose(a, b[i], rtol=1e-5, atol=1e-6)
