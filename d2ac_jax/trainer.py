@@ -127,7 +127,7 @@ def make_update_loop(agent: Agent, config: TrainConfig) -> Callable:
 
     def update_many(agent_state: AgentState, sample: Callable[[jax.Array], dict], key: jax.Array,
                     start_step: jax.Array | None = None):
-        if grouped:
+        if grouped:  # its own key split, not agent.update's: kept so that seeded runs reproduce
             def group(s, k):
                 keys = jax.random.split(k, 2 * policy_delay + 1)
                 critic_metrics = []

@@ -123,9 +123,10 @@ def run_groups(envs, algos, delays, per_program: int | None = None,
 
 
 def _layout_on_disk(out: str, env: str, algo: str, delays: tuple[str, ...]) -> int | None:
-    """Delays per program of the runs of (env, algo) already under ``out``
-    (``len(delays)`` for one whole program); None when there are none, or
-    when they were made with other delays."""
+    """Delays per program of the runs of (env, algo) already under ``out``:
+    ``len(delays)`` for one whole program, the length of part 1's delays for
+    parts; None when there are none, or when part 1's delays do not start
+    ``delays`` (parts of another sweep)."""
     import yaml
 
     if os.path.exists(os.path.join(out, f"{env}_{algo}", "config.yaml")):

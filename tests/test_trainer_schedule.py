@@ -10,20 +10,22 @@ scan's unroll factor changes nothing but speed.
 import functools
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
 
 from d2ac_jax.config import TrainConfig
+from d2ac_jax.sweep import make_sweep
 from d2ac_jax.trainer import make_train
 
 ITERATIONS = 3
 
 
-def _config(updates_per_step: int, unroll: int = 1) -> TrainConfig:
+def _config(updates_per_step: int, unroll: int = 1, policy_delay: int = 2) -> TrainConfig:
     return TrainConfig(env="point", algo="d2ac", obs_delay="constant:1", episode_length=10, num_envs=4,
                        hidden=(16, 16), batch_size=16, buffer_size=400, warmup_steps=40,
-                       updates_per_step=updates_per_step, update_unroll=unroll)
+                       updates_per_step=updates_per_step, update_unroll=unroll, policy_delay=policy_delay)
 
 
 def _adam_count(opt_state) -> int:
@@ -66,11 +68,6 @@ def test_unroll_must_be_positive():
 # An odd updates_per_step under a vmap over runs: the phase of each iteration
 # comes from the runs' shared, unbatched update count (as make_sweep passes it).
 
-def _odd_config(updates_per_step: int, policy_delay: int) -> TrainConfig:
-    return TrainConfig(env="point", algo="d2ac", obs_delay="constant:1", episode_length=10, num_envs=4,
-                       hidden=(16, 16), batch_size=16, buffer_size=400, warmup_steps=40,
-                       updates_per_step=updates_per_step, policy_delay=policy_delay)
-
 
 def _walk(jaxpr):
     """Every equation of ``jaxpr`` and of the jaxprs nested in its equations' params."""
@@ -91,13 +88,14 @@ def _leaves(tree):
 
 @functools.cache
 def _odd_runs(updates_per_step: int, policy_delay: int):
-    """(trainer, two runs' initial states stacked, one run by agent.update's cond, one run by the
+    """(sweep of two runs, their initial states, one run by agent.update's cond, one run by the
     switch on its own step), the jitted runs shared by the tests so that each compiles once."""
-    trainer = make_train(_odd_config(updates_per_step, policy_delay))
-    states = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.key(5), 2))
+    trainer = make_train(_config(updates_per_step, policy_delay=policy_delay))
+    sweep = make_sweep(trainer, 2, ITERATIONS)
+    states = sweep.init(sweep.run_keys(5))
     by_cond = jax.jit(lambda s: trainer.run(s, ITERATIONS))
     by_switch = jax.jit(lambda s: trainer.run(s, ITERATIONS, s.agent.step))
-    return trainer, states, by_cond, by_switch
+    return sweep, states, by_cond, by_switch
 
 
 @pytest.mark.parametrize("updates_per_step,policy_delay", [(3, 2), (5, 3), (2, 3)])
@@ -120,20 +118,17 @@ def test_switched_schedule_is_agent_updates_cond_schedule(updates_per_step, poli
 
 
 def test_vmapped_runs_keep_the_switch_and_match_each_run_alone():
-    trainer, states, _, run_alone = _odd_runs(3, 2)
-    vmapped = jax.vmap(lambda s, step: trainer.run(s, ITERATIONS, step), in_axes=(0, None))
-
-    def shared(s):
-        return vmapped(s, s.agent.step[0])
-
-    conds = [e for e in _walk(jax.make_jaxpr(shared)(states).jaxpr) if e.primitive.name == "cond"]
+    """make_sweep's program for 2 runs."""
+    sweep, states, _, run_alone = _odd_runs(3, 2)
+    trainer = sweep.trainer
+    conds = [e for e in _walk(jax.make_jaxpr(sweep.run)(states).jaxpr) if e.primitive.name == "cond"]
     # One switch of 2 schedules per iteration, not one select per update (the cond path under vmap).
     assert [len(e.params["branches"]) for e in conds] == [2]
     no_shared = [e for e in _walk(jax.make_jaxpr(jax.vmap(lambda s: trainer.run(s, ITERATIONS)))(states).jaxpr)
                  if e.primitive.name == "cond"]
     assert no_shared == []  # its per-update cond became a select: the cost the switch avoids
 
-    together, _ = jax.jit(shared)(states)
+    together, _ = sweep.run(jax.tree.map(jnp.copy, states))  # a copy: the sweep's run donates its input
     for i in range(2):
         alone, _ = run_alone(jax.tree.map(lambda x: x[i], states))
         for a, b in zip(_leaves(alone), _leaves(together)):
