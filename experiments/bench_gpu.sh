@@ -16,7 +16,9 @@
 #             peak is of this step only)                                                 (60)
 #   seqstart  f. the 1-seed paper row, its chunk compiled after init, not alongside       (170)
 #   paper1    f. the 1-seed paper row as the trainer starts (run right after seqstart)    (170)
-#   seeds     d. d2ac training with 1, 4, 16, 64 vmapped seeds                            (330)
+#   seeds     d. d2ac training with 1, 4, 16, 64 vmapped seeds (each count compiles its own
+#             program: 1 and 4 took the whole 190 s of session 8's H100 call)             (420)
+#   seeds1664 d. the same with 1, 16 and 64 seeds (1 as the same-call base)                (330)
 #   profile   where a d2ac update's device time goes, 1 and 8 seeds, by phase (profile_update.py;
 #             no CUDA graphs, so that every kernel names its HLO op)                       (80)
 #   profileit the trainer's whole d2ac iteration at 4096 envs x 204 updates, 1 seed, by phase (120)
@@ -99,7 +101,9 @@ step() {
                 --sequential-start --json "$out/seqstart.json" ;;
     paper1) run paper1 170 $py "$here/bench.py" --gpu --only paper --paper 4096x204 --paper-seeds 1 \
               --json "$out/paper1.json" ;;
-    seeds) run seeds 330 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
+    seeds) run seeds 420 $py "$here/bench.py" --gpu --only seeds --json "$out/seeds.json" ;;
+    seeds1664) run seeds1664 330 $py "$here/bench.py" --gpu --only seeds --seed-counts 1,16,64 \
+                 --json "$out/seeds1664.json" ;;
     profile) traced profile 80 --seeds 1,8 --updates 100 ;;
     profileit) traced profileit 120 --seeds "" --iteration 4096x204 --iterations 10 ;;
     profileit8) traced profileit8 150 --seeds "" --iteration 4096x204 --iteration-seeds 8 --iterations 5 ;;
@@ -130,7 +134,7 @@ step() {
 for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
-    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds profile profileit profileit8 e2ed2ac autotune0 cublaslt \
+    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds seeds1664 profile profileit profileit8 e2ed2ac autotune0 cublaslt \
              triton bf16 ltbf16 schedule scaling1 env cli; do step $t; done
   else
     step "$s"
