@@ -71,8 +71,9 @@ def sample(state: BufferState, key: jax.Array, batch_size: int, window: int) -> 
     """``batch_size`` windows of ``window`` consecutive transitions of one env each.
 
     Returns field -> ``[batch_size, window, ...]``. Needs ``count >= window``
-    (the caller's warm-up guarantees it); with fewer rows the windows repeat
-    the oldest rows rather than read unwritten ones.
+    (the caller's warm-up guarantees it); with fewer rows every window starts
+    at the oldest row and repeats the newest one to fill up, rather than read
+    unwritten rows.
     """
     capacity = state.capacity
     env_key, start_key = jax.random.split(key)

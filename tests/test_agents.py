@@ -96,6 +96,26 @@ def test_buffer_rows_at_termination():
     np.testing.assert_allclose(data["next_obs"][:, :, 1], data["action"][:, :, 0], rtol=1e-6)
 
 
+def test_training_episode_metrics_on_the_counter_env():
+    """Counter env, episodes of 5 steps seen 2 steps late: every episode lasts 7 agent steps and
+    returns 1 + ... + 5 = 15 whatever the actions, including those begun in the warm-up."""
+    delay, steps = 2, 5
+    config = TrainConfig(env="counter", algo="sac", obs_delay=f"constant:{delay}", episode_length=steps,
+                         num_envs=2, buffer_size=2 * 40, batch_size=8, warmup_steps=2 * 30, hidden=HIDDEN,
+                         updates_per_step=1)
+    trainer = make_train(config)
+    state = jax.jit(trainer.init)(jax.random.key(0))
+    warm = int(state.env_steps) // config.num_envs
+    chunk = 20
+    _, metrics = jax.jit(trainer.run, static_argnums=1)(state, chunk)
+    length = steps + delay
+    ends = sum((t + 1) % length == 0 for t in range(warm, warm + chunk)) * config.num_envs
+    assert ends > 0
+    assert float(metrics["episodes"]) == ends
+    assert float(metrics["episode_return"]) == pytest.approx(steps * (steps + 1) / 2)
+    assert float(metrics["episode_length"]) == length
+
+
 # --------------------------------------------------------------------------------------------
 # Critic targets with a known target critic
 
@@ -257,6 +277,112 @@ def test_target_reads_next_obs_of_valid_steps_only():
     assert np.all(np.abs(target(next_obs=([0], 1.0)) - base) > 1e-6)
 
 
+def gaussian_critic(params, mean, std):
+    """A distributional critic whose return is N(``mean``, ``std``) everywhere."""
+    params = jax.tree.map(jnp.zeros_like, params)
+    last = params["params"]["critics"]["MLP_0"][f"Dense_{len(HIDDEN)}"]
+    raw = np.log(np.expm1(std - 1e-6))  # softplus(raw) + 1e-6 = std
+    last["bias"] = last["bias"].at[:, 0].set(mean).at[:, 1].set(raw)
+    return params
+
+
+def clipped_normal_std(c):
+    """Standard deviation of clip(N(0, 1), -c, c), by quadrature."""
+    x = np.linspace(-c, c, 200_001)
+    pdf = np.exp(-x ** 2 / 2) / np.sqrt(2 * np.pi)
+    inside = np.sum((x[1:] ** 2 * pdf[1:] + x[:-1] ** 2 * pdf[:-1]) / 2 * np.diff(x))
+    tail = 1 - np.sum((pdf[1:] + pdf[:-1]) / 2 * np.diff(x))
+    return np.sqrt(inside + c ** 2 * tail)
+
+
+def test_distributional_target_samples_the_target_critic_return():
+    """D2AC's target draws Z' ~ N(mu', s') clipped at target_noise_clip: y = r + gamma Z' (alpha ~ 0)."""
+    window = 4
+    config, agent, state, _ = critic_setup("d2ac", window)
+    mu, s, gamma, clip = 5.0, 2.0, config.gamma, config.target_noise_clip
+    state = state.replace(target_critic_params=gaussian_critic(state.target_critic_params, mu, s),
+                          log_alpha=jnp.float32(-60.0), pmf=jnp.eye(window)[0])
+    n = 4000
+    rng = np.random.default_rng(21)
+    batch = one_sample_batches(np.zeros((n, window)), np.zeros((n, window)), np.zeros((n, window)), rng)
+    step = jax.jit(jax.vmap(agent.critic_step, in_axes=(None, 0, 0)))  # a key per case: independent draws
+    y = np.asarray(step(state, batch, jax.random.split(jax.random.key(22), n))[1]["target_mean"], np.float64)
+    want_std = gamma * s * clipped_normal_std(clip)
+    assert abs(y.mean() - gamma * mu) < 4 * want_std / np.sqrt(n)
+    assert y.std() == pytest.approx(want_std, rel=0.05)
+    assert np.max(np.abs(y - gamma * mu)) <= gamma * clip * s + 1e-4
+    assert np.max(np.abs(y - gamma * mu)) > gamma * 2.5 * s  # the clip is at 3 std, not tighter
+
+
+@functools.cache
+def bounded_loss_setup(td_bound, stabiliser, window):
+    agent = make_agent(agent_config("d2ac", td_bound=td_bound, loss_stabiliser=stabiliser))
+    state = jax.jit(agent.init)(jax.random.key(1), jnp.full((window,), 1.0 / window))
+    return agent, state, jax.jit(jax.vmap(agent.critic_step, in_axes=(None, 0, None)))
+
+
+def test_distributional_critic_loss_clips_each_step_then_mixes():
+    """critic_loss vs the DSAC-v1 bounded loss in NumPy, with a non-default td_bound and stabiliser."""
+    window, b, c = 4, 0.5, 0.3
+    agent, state, step = bounded_loss_setup(b, c, window)
+    gamma = agent_config("d2ac").gamma
+    value, mu, s = -3.0, 1.0, 1.5  # the target critic's return; the live critic's N(mu, s)
+    pmf = np.array([0.1, 0.2, 0.3, 0.4], np.float32)
+    state = state.replace(target_critic_params=known_critic(state.target_critic_params, "d2ac", value),
+                          critic_params=gaussian_critic(state.critic_params, mu, s),
+                          log_alpha=jnp.float32(-60.0), pmf=jnp.asarray(pmf))
+    rng = np.random.default_rng(23)
+    n = 32
+    rewards = rng.normal(size=(n, window)) * 2
+    terminal = (rng.random((n, window)) < 0.2).astype(np.float64)
+    ends = np.maximum(terminal, rng.random((n, window)) < 0.2)
+    _, metrics = step(state, one_sample_batches(rewards, terminal, ends, rng), jax.random.key(24))
+    want = []
+    for i in range(n):
+        alive, w, y = 1.0, [], []
+        for k in range(window):
+            w.append(pmf[k] * alive)
+            y.append(rewards[i, k] + gamma ** max(k, 1) * (1 - terminal[i, k]) * value)
+            alive *= 1 - ends[i, k]
+        w = np.array(w) / sum(w) if sum(w) > 0 else np.eye(window)[0]
+        y = np.array(y)
+        target = w @ y
+        bounded = w @ (mu + np.clip(y - mu, -b, b))
+        want.append(-(target - mu) / (s ** 2 + c) * mu - ((mu - bounded) ** 2 - s ** 2) / (s ** 3 + c) * s)
+    np.testing.assert_allclose(metrics["critic_loss"], want, rtol=1e-4, atol=1e-4)
+    assert np.any(np.abs(np.array(want) - np.asarray(bounded_loss_setup(1.0, c, window)[2](
+        state, one_sample_batches(rewards, terminal, ends, np.random.default_rng(23)),
+        jax.random.key(24))[1]["critic_loss"])) > 1e-3)  # the bound matters here
+
+
+@pytest.mark.parametrize("algo", ["d2ac", "sac_sdr"])
+def test_sdr_window_padded_for_a_sweep_changes_nothing(algo):
+    """A pmf zero-padded to a sweep's common window: targets and loss as with the short window,
+    whatever the padded rows hold."""
+    short, long = critic_setup(algo, 2), critic_setup(algo, 4)
+    value = -3.0
+    rng = np.random.default_rng(25)
+    n = 16
+    rewards = rng.normal(size=(n, 4))
+    terminal = (rng.random((n, 4)) < 0.2).astype(np.float64)
+    ends = np.maximum(terminal, rng.random((n, 4)) < 0.3)
+    rewards[:, 2:] = 1e3 * rng.normal(size=(n, 2))  # padded rows: garbage
+    batch = one_sample_batches(rewards, terminal, ends, rng)
+    out = {}
+    for name, (config, _, state, step), pmf in (("short", short, [0.3, 0.7]), ("long", long, [0.3, 0.7, 0.0, 0.0])):
+        w = len(pmf)
+        state = state.replace(target_critic_params=known_critic(short[2].target_critic_params, algo, value),
+                              critic_params=short[2].critic_params, log_alpha=jnp.float32(-60.0),
+                              pmf=jnp.asarray(pmf, jnp.float32))
+        _, metrics = step(state, jax.tree.map(lambda x: x[:, :, :w], batch), jax.random.key(26))
+        out[name] = {k: np.asarray(metrics[k]) for k in ("target_mean", "critic_loss")}
+    want = [reference_target(rewards[i, :2], terminal[i, :2], ends[i, :2], value, np.array([0.3, 0.7]), short[0].gamma)
+            for i in range(n)]
+    np.testing.assert_allclose(out["short"]["target_mean"], want, rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(out["long"]["target_mean"], out["short"]["target_mean"], rtol=1e-5, atol=1e-4)
+    np.testing.assert_allclose(out["long"]["critic_loss"], out["short"]["critic_loss"], rtol=1e-5, atol=1e-4)
+
+
 @pytest.mark.parametrize("algo,window", [("d2ac", 4), ("sac", 1), ("bpql", 3)])
 def test_bfloat16_target_pass_rounds_the_same_targets(algo, window):
     """target_dtype=bfloat16: same parameters, targets within bf16 rounding of float32's, not equal to them."""
@@ -275,11 +401,10 @@ def test_bfloat16_target_pass_rounds_the_same_targets(algo, window):
         state = state.replace(target_critic_params=jax.tree.map(lambda x: 3.0 * x, state.target_critic_params))
         step = jax.jit(jax.vmap(agent.critic_step, in_axes=(None, 0, None)))
         new_state, metrics = step(state, batch, jax.random.key(14))
-        assert jax.tree.structure(state) == jax.tree.structure(targets.get("state", state))
         assert all(x.dtype == jnp.float32 for x in jax.tree.leaves(new_state.critic_params))
-        targets["state"] = state
-        targets[dtype] = np.asarray(metrics["target_mean"])
-    f32, bf16 = targets["float32"], targets["bfloat16"]
+        targets[dtype] = state, np.asarray(metrics["target_mean"])
+    (state32, f32), (state16, bf16) = targets["float32"], targets["bfloat16"]
+    assert jax.tree.structure(state32) == jax.tree.structure(state16)  # the same parameters, float32
     assert bf16.dtype == np.float32 and np.all(np.isfinite(bf16))
     scale = np.max(np.abs(f32))
     assert scale > 0.1

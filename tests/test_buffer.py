@@ -34,8 +34,9 @@ def check_windows(batch: dict, written: int, window: int):
         np.testing.assert_array_equal(np.diff(counter, axis=1), 1)  # consecutive in write order
         # every legal start and every env is drawn (no off-by-one shrinking the range)
         assert set(counter[:, 0]) == set(range(oldest, written - window + 2))
-    else:
-        assert np.all(np.diff(counter, axis=1) >= 0)
+    else:  # fewer rows than the window: oldest .. newest, then the newest repeated
+        want = np.minimum(np.arange(oldest, oldest + window), written)
+        np.testing.assert_array_equal(counter, np.broadcast_to(want, counter.shape))
     assert np.all(env == env[:, :1]), "a window mixes environments"
     assert set(env[:, 0]) == set(range(NUM_ENVS))
     # every field comes from the same (row, env)

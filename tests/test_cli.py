@@ -236,6 +236,26 @@ def test_resume_is_exact(straight, halves):
     assert summary(out_h)["finished"] is True and summary(out_h)["env_steps"] == N
 
 
+def test_resume_is_exact_under_random_delays(cache_dir, tmp_path):
+    """The same with gamma delays: the delay queues, their PRNG keys and messages in flight, the
+    action history and the SDR window's buffer rows come back too."""
+    delayed = TINY + NO_TB + ["--delay", "gamma", "--set", "updates_per_step=1"]
+    total, half = 1400, 1000  # chunk boundaries: 200 warm-up steps + chunks of 400
+    out_a, out_h = str(tmp_path / "straight"), str(tmp_path / "halves")
+    rc, err = cli(delayed + ["--total-steps", total, "--out", out_a])
+    assert rc == 0, err
+    rc, err = cli(delayed + ["--total-steps", half, "--out", out_h])
+    assert rc == 0, err
+    rc, err = cli(["--resume", out_h, "--total-steps", total] + NO_TB)
+    assert rc == 0, err
+    assert f"resumed from env step {half}" in err
+    a, meta_a = restore(out_a)
+    h, meta_h = restore(out_h)
+    assert meta_a["step"] == meta_h["step"] == total
+    assert a.env.env.queues.obs.shape[-2] > 1  # there is a queue to get wrong
+    assert leaves_equal(a, h)
+
+
 def test_resume_logs_have_no_duplicates(straight, halves):
     out_h = halves[0]
     rows_h = read_jsonl(os.path.join(out_h, "train.jsonl"))

@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 from brax.envs.wrappers.training import EpisodeWrapper
 
-from d2ac_jax import delays
 from d2ac_jax.envs import CounterEnv, DelayedEnv, make_env
 
 
@@ -216,10 +215,19 @@ def test_action_side_random_delays(random_run):
     np.testing.assert_array_equal(r["history"], np.broadcast_to(np.maximum(expected, 0), r["history"].shape))
 
 
-def test_total_delay_is_joint(random_run):
-    env = random_run["env"]
-    assert env.total_delay == delays.joint(env.obs_delay, env.action_delay)
+def test_total_delay_is_the_convolution_of_the_two(random_run):
+    """The env's total-delay pmf is obs * action delay (NumPy convolution), and the sums of the
+    delays it drew follow it."""
+    env, r = random_run["env"], random_run["r"]
+    want = np.convolve(np.asarray(env.obs_delay.pmf, np.float64), np.asarray(env.action_delay.pmf, np.float64))
+    got = np.asarray(env.total_delay.pmf, np.float64)
+    n = max(len(want), len(got))
+    want, got = np.pad(want, (0, n - len(want))), np.pad(got, (0, n - len(got)))
+    np.testing.assert_allclose(got, want, atol=1e-6)
     assert env.total_delay.mean == pytest.approx(env.obs_delay.mean + env.action_delay.mean)
+    drawn = (r["d_obs"] + r["d_act"]).reshape(-1)
+    freq = np.bincount(drawn, minlength=n)[:n] / drawn.size
+    np.testing.assert_allclose(freq, want, atol=5 * np.sqrt(0.25 / drawn.size))
 
 
 def test_done_at_reset_flags_and_shapes():

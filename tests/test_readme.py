@@ -4,6 +4,7 @@ take GPU-hours), ``--resume`` and ``plot`` on a real tiny run.
 ``make train`` runs in tests/test_cli.py (test_quickstart_trains), ``make test``
 is this suite."""
 
+import json
 import os
 import re
 import shlex
@@ -72,7 +73,14 @@ def test_train_commands_validate(tiny_runs, capsys):
 def test_resume_command_continues_a_run(tiny_runs):
     (args,) = [a for a in commands("python -m d2ac_jax.train") if "--resume" in a]
     args = [tiny_runs[0] if a == "runs/RUN_DIR" else a for a in args]
+    summary = os.path.join(tiny_runs[0], "summary.json")
+    with open(summary) as f:
+        before = json.load(f)["env_steps"]
+    assert before < 600
     assert train_cli.main(args + ["--total-steps", "600"]) == 0
+    with open(summary) as f:
+        after = json.load(f)
+    assert after["finished"] and after["env_steps"] >= 600  # trained on, to the new total
 
 
 def test_plot_command(tiny_runs, tmp_path):
