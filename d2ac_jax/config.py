@@ -173,10 +173,12 @@ class TrainConfig(LearnerConfig):
 
     def __post_init__(self):
         _check_fields(self)
-        from d2ac_jax.envs.registry import ENV_NAMES
+        from d2ac_jax.envs.registry import BACKENDS, ENV_NAMES
 
         if self.env not in ENV_NAMES:
             raise ConfigError(f"env: unknown env {self.env!r}; choose one of {', '.join(ENV_NAMES)}")
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"backend: unknown backend {self.backend!r}; choose one of {', '.join(BACKENDS)}")
         self._validate_learner()
         for key in ("obs_delay", "action_delay"):
             try:

@@ -63,7 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="env steps between evaluations (at the first chunk end at least that many steps on)")
     p.add_argument("--checkpoint-every", type=int, help="env steps between checkpoints")
     p.add_argument("--time-limit", type=float, metavar="SECONDS",
-                   help="save a checkpoint and stop (resumable) before this much wall time has passed")
+                   help="save a checkpoint and stop (resumable) when another two chunks would not fit in "
+                        "this much wall time; checked after each chunk, so start-up and the first chunk "
+                        "always run")
     p.add_argument("--no-tensorboard", action="store_true", help="skip TensorBoard event files")
     p.add_argument("--dry-run", action="store_true",
                    help="validate everything, print the resolved config and the schedule, train nothing")
@@ -75,6 +77,8 @@ def _flag_values(args) -> dict:
     obs_delay = args.obs_delay if args.obs_delay is not None else args.delay
     if args.obs_delay is not None and args.delay is not None and args.obs_delay != args.delay:
         raise UsageError("--delay and --obs-delay disagree; give one of them")
+    if args.delays and obs_delay is not None:
+        raise UsageError("--delays trains several observation delays side by side; give it or --delay, not both")
     mapping = {"env": args.env, "algo": args.algo, "obs_delay": obs_delay, "action_delay": args.action_delay,
                "num_seeds": args.seeds, "seed": args.seed, "total_steps": args.total_steps,
                "num_envs": args.num_envs, "eval_every": args.eval_every, "checkpoint_every": args.checkpoint_every,
@@ -88,6 +92,11 @@ def resolve_config(args):
 
     flags = _flag_values(args)
     if args.resume:
+        if args.config is not None:
+            raise UsageError("--resume continues with the run's own config.yaml; drop --config "
+                             "(flags and --set may still change the resumable keys)")
+        if args.out is not None and os.path.abspath(args.out) != os.path.abspath(args.resume):
+            raise UsageError(f"--resume {args.resume} writes into that directory; drop --out {args.out}")
         saved = os.path.join(args.resume, "config.yaml")
         if not os.path.isfile(saved):
             raise UsageError(f"--resume {args.resume}: no config.yaml there; is it a d2ac-jax run directory?")
@@ -197,10 +206,14 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     sched = Schedule.of(cfg)
     os.makedirs(out_dir, exist_ok=True)
     ckpt = Checkpointer(os.path.join(out_dir, "checkpoints"), keep=cfg.keep_checkpoints)
-    if not resume and (ckpt.latest_step() is not None or os.path.exists(os.path.join(out_dir, "config.yaml"))):
+    if not resume and ckpt.latest_step() is not None:
         raise UsageError(f"{out_dir} already holds a run; continue it with --resume {out_dir} or pick another --out")
+    if not resume and os.path.exists(os.path.join(out_dir, "config.yaml")):
+        raise UsageError(f"{out_dir} holds a run that stopped before its first checkpoint; delete it to start "
+                         "afresh there, or pick another --out")
     if resume and ckpt.latest_step() is None:
-        raise UsageError(f"--resume {out_dir}: no checkpoint to resume from")
+        raise UsageError(f"--resume {out_dir}: no checkpoint to resume from (the run stopped before its first); "
+                         "delete the directory and start afresh")
 
     def write_config():
         with open(os.path.join(out_dir, "config.yaml"), "w") as f:
@@ -415,6 +428,17 @@ def main(argv=None) -> int:
 
     try:
         cfg = resolve_config(args)
+        sched = Schedule.of(cfg)
+        if sched.total_iterations == 0:
+            raise UsageError(f"total_steps: {cfg.total_steps} env steps end within the warm-up "
+                             f"({sched.warmup_env_steps} env steps per seed), so nothing would be trained; "
+                             "raise --total-steps or lower warmup_steps")
+        planned = sched.env_steps(sched.total_iterations)
+        if planned > 1.1 * cfg.total_steps:
+            print(f"note: chunks of {sched.chunk_iterations} iterations ({sched.chunk_iterations * cfg.num_envs:,} "
+                  f"env steps, from log_every={cfg.log_every}) round total_steps={cfg.total_steps:,} up to "
+                  f"{planned:,} env steps per seed; a smaller --set log_every=N trains closer to it",
+                  file=sys.stderr)
         out_dir = args.resume or args.out or default_out_dir(cfg)
         if args.time_limit is not None and args.time_limit <= 0:
             raise UsageError("--time-limit must be > 0 seconds")

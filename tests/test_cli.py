@@ -372,7 +372,7 @@ def test_out_with_a_run_needs_resume(straight, tmp_path):
     d = tmp_path / "early"
     d.mkdir()
     shutil.copy(os.path.join(straight[0], "config.yaml"), d / "config.yaml")
-    assert_one_line_error(*cli(TINY + ["--out", d]), "already holds a run")
+    assert_one_line_error(*cli(TINY + ["--out", d]), "stopped before its first checkpoint", "delete it")
 
 
 # ---------------------------------------------------------------------------------------------- damaged checkpoints
@@ -642,6 +642,11 @@ BAD_INPUT = [
     (["--resume", "{tmp}/empty_dir"], "no config.yaml"),
     (["--resume", "{tmp}/does_not_exist"], "no config.yaml"),
     (["--resume", "{tmp}/no_ckpt"], "no checkpoint"),
+    (TINY + ["--set", "backend=foo"], "backend"),
+    (TINY + ["--total-steps", "200"], "within the warm-up"),  # TINY's warm-up is 200 env steps
+    (TINY + ["--delays", "gamma,uniform", "--delay", "constant:3"], "--delays"),
+    (["--resume", "{tmp}/no_ckpt", "--config", "{tmp}/unknown.yaml"], "drop --config"),
+    (["--resume", "{tmp}/no_ckpt", "--out", "{tmp}/elsewhere"], "drop --out"),
 ]
 
 
@@ -688,3 +693,12 @@ def test_quickstart_trains(tmp_path):
     last = np.mean(s["eval_return_per_seed"])
     # 50 steps: a random policy scores about -60, one that drives to the goal about -10.
     assert last > first + 10 and last > -30, (first, last)
+
+
+@pytest.mark.parametrize("total,rounded", [(700, True), (1000, False)])
+def test_a_total_rounded_far_up_by_the_chunks_is_noted(total, rounded, capsys):
+    """TINY: 200 warm-up env steps, then chunks of 400 (log_every): 700 becomes 1,000 (a note), 1,000 stays."""
+    rc, err = cli(TINY + ["--total-steps", total, "--dry-run"])
+    assert rc == 0, err
+    assert "# warm-up: 200 env steps per seed; then 200 iterations of 4 env steps" in capsys.readouterr().out
+    assert ("note: chunks of 100 iterations" in err and "up to 1,000 env steps" in err) == rounded
