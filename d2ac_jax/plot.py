@@ -18,7 +18,7 @@ import numpy as np
 from d2ac_jax.evaluation import mean_and_sem
 from d2ac_jax.run_log import read_jsonl
 
-__all__ = ["curve", "delays_in", "plot_runs", "main"]
+__all__ = ["curve", "delays_in", "lines", "plot_runs", "main"]
 
 
 def delays_in(run_dir: str, stream: str = "eval") -> list:
@@ -60,6 +60,25 @@ def _label(run_dir: str, sweep_delay: str | None = None) -> str:
     return os.path.basename(os.path.normpath(run_dir)) + (f" {sweep_delay}" if sweep_delay else "")
 
 
+def lines(run_dirs: list[str]) -> list[tuple[str, str | None, str]]:
+    """``(run_dir, delay setting or None, label)`` of every line: one per run, or per setting of a
+    delay-sweep run. Labels that would be equal (same algorithm, env and delay) get the run
+    directory's name too."""
+    out = [(d, delay, _label(d, delay)) for d in run_dirs for delay in delays_in(d)]
+    same = defaultdict(list)
+    for d, _, label in out:
+        same[label].append(os.path.abspath(d))
+
+    def tell_apart(d, label):
+        if len(same[label]) == 1:
+            return label
+        # the path below the directories' common parent: "a/run" and "b/run" where both are "run"
+        where = os.path.relpath(os.path.abspath(d), os.path.commonpath(same[label]))
+        return f"{label} [{os.path.basename(os.path.normpath(d)) if where == '.' else where}]"
+
+    return [(d, delay, tell_apart(d, label)) for d, delay, label in out]
+
+
 def plot_runs(run_dirs: list[str], out: str, metric: str = "return_mean", title: str | None = None) -> str:
     import matplotlib
 
@@ -67,13 +86,13 @@ def plot_runs(run_dirs: list[str], out: str, metric: str = "return_mean", title:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for run_dir in run_dirs:
-        for delay in delays_in(run_dir):  # one line per delay setting of a sweep
-            steps, mean, sem, seeds = curve(run_dir, metric, delay=delay)
-            line, = ax.plot(steps, mean, label=f"{_label(run_dir, delay)} ({seeds} seed{'s' if seeds > 1 else ''})")
-            ax.fill_between(steps, mean - sem, mean + sem, color=line.get_color(), alpha=0.25, linewidth=0)
+    for run_dir, delay, label in lines(run_dirs):
+        steps, mean, sem, seeds = curve(run_dir, metric, delay=delay)
+        line, = ax.plot(steps, mean, label=f"{label} ({seeds} seed{'s' if seeds > 1 else ''})")
+        ax.fill_between(steps, mean - sem, mean + sem, color=line.get_color(), alpha=0.25, linewidth=0)
     ax.set_xlabel("environment steps")
-    ax.set_ylabel("evaluation return (mean ± s.e.m. over seeds)")
+    what = "evaluation return" if metric == "return_mean" else f"evaluation {metric}"
+    ax.set_ylabel(f"{what} (mean ± s.e.m. over seeds)")
     ax.set_title(title or "learning curves")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

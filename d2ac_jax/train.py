@@ -188,6 +188,25 @@ def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = No
             return EXIT_SIGNAL[stop.signum]
 
 
+def check_run_dir(out_dir: str, resume: bool) -> None:
+    """Refuses a fresh run into a directory that holds one, and a resume with nothing to resume.
+
+    Creates nothing, so that ``--dry-run`` makes the same checks as the run.
+    """
+    from d2ac_jax.checkpoint import Checkpointer
+
+    ckpt_dir = os.path.join(out_dir, "checkpoints")
+    has_checkpoint = os.path.isdir(ckpt_dir) and Checkpointer(ckpt_dir).latest_step() is not None
+    if not resume and has_checkpoint:
+        raise UsageError(f"{out_dir} already holds a run; continue it with --resume {out_dir} or pick another --out")
+    if not resume and os.path.exists(os.path.join(out_dir, "config.yaml")):
+        raise UsageError(f"{out_dir} holds a run that stopped before its first checkpoint; delete it to start "
+                         "afresh there, or pick another --out")
+    if resume and not has_checkpoint:
+        raise UsageError(f"--resume {out_dir}: no checkpoint to resume from (the run stopped before its first); "
+                         "delete the directory and start afresh")
+
+
 def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboard: bool, console,
            stop: _StopFlag) -> int:
     import jax
@@ -204,16 +223,9 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     console = console or Console(stderr=True, soft_wrap=True)
     started = time.time()
     sched = Schedule.of(cfg)
+    check_run_dir(out_dir, resume)
     os.makedirs(out_dir, exist_ok=True)
     ckpt = Checkpointer(os.path.join(out_dir, "checkpoints"), keep=cfg.keep_checkpoints)
-    if not resume and ckpt.latest_step() is not None:
-        raise UsageError(f"{out_dir} already holds a run; continue it with --resume {out_dir} or pick another --out")
-    if not resume and os.path.exists(os.path.join(out_dir, "config.yaml")):
-        raise UsageError(f"{out_dir} holds a run that stopped before its first checkpoint; delete it to start "
-                         "afresh there, or pick another --out")
-    if resume and ckpt.latest_step() is None:
-        raise UsageError(f"--resume {out_dir}: no checkpoint to resume from (the run stopped before its first); "
-                         "delete the directory and start afresh")
 
     def write_config():
         with open(os.path.join(out_dir, "config.yaml"), "w") as f:
@@ -443,6 +455,7 @@ def main(argv=None) -> int:
         if args.time_limit is not None and args.time_limit <= 0:
             raise UsageError("--time-limit must be > 0 seconds")
         if args.dry_run:
+            check_run_dir(out_dir, bool(args.resume))
             return dry_run(cfg, out_dir)
         return train(cfg, out_dir, resume=bool(args.resume), time_limit=args.time_limit,
                      tensorboard=not args.no_tensorboard)

@@ -169,6 +169,9 @@ def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: l
             continue
         if os.path.exists(os.path.join(run_dir, "checkpoints")) and os.listdir(os.path.join(run_dir, "checkpoints")):
             args = ["--resume", run_dir]
+            if extra or total_steps:
+                print(f"{name}: resumed with its own config.yaml (the arguments after -- and --total-steps "
+                      "apply to programs started afresh)", flush=True)
         else:
             if os.path.exists(run_dir):  # died before its first checkpoint: start it again
                 import shutil

@@ -367,6 +367,7 @@ def test_resume_of_finished_run_keeps_summary(straight, tmp_path):
 
 def test_out_with_a_run_needs_resume(straight, tmp_path):
     assert_one_line_error(*cli(TINY + ["--out", straight[0]]), "already holds a run", "--resume")
+    assert_one_line_error(*cli(TINY + ["--out", straight[0], "--dry-run"]), "already holds a run")
     assert ckpt_steps(straight[0]) == [1800, 2600, 3400]
     # A directory with a run's config but no checkpoint yet (it died early) is a run too: no mixing logs.
     d = tmp_path / "early"
@@ -574,6 +575,10 @@ def test_plot_writes_png(straight, halves, tmp_path):
     assert plot.main([straight[0], halves[0], "-o", out]) == 0
     with open(out, "rb") as f:
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    # Same algorithm, env and delay, both directories named "run": the legend tells them apart.
+    (_, _, a), (_, _, b) = plot.lines([straight[0], halves[0]])
+    assert a != b and a.startswith("d2ac point none [") and b.startswith("d2ac point none [")
+    assert plot.lines([straight[0]])[0][2] == "d2ac point none"
     steps, mean, sem, seeds = plot.curve(straight[0])
     rows = read_jsonl(os.path.join(straight[0], "eval.jsonl"))
     assert steps.tolist() == [200, 1000, 1800, 2600, 3400] and seeds == 2
@@ -647,6 +652,8 @@ BAD_INPUT = [
     (TINY + ["--delays", "gamma,uniform", "--delay", "constant:3"], "--delays"),
     (["--resume", "{tmp}/no_ckpt", "--config", "{tmp}/unknown.yaml"], "drop --config"),
     (["--resume", "{tmp}/no_ckpt", "--out", "{tmp}/elsewhere"], "drop --out"),
+    (["--resume", "{tmp}/no_ckpt", "--dry-run"], "no checkpoint"),  # --dry-run checks what the run would
+    (TINY + ["--out", "{tmp}/no_ckpt", "--dry-run"], "stopped before its first checkpoint"),
 ]
 
 
