@@ -336,7 +336,8 @@ def test_distributional_critic_loss_clips_each_step_then_mixes():
     rewards = rng.normal(size=(n, window)) * 2
     terminal = (rng.random((n, window)) < 0.2).astype(np.float64)
     ends = np.maximum(terminal, rng.random((n, window)) < 0.2)
-    _, metrics = step(state, one_sample_batches(rewards, terminal, ends, rng), jax.random.key(24))
+    batch = one_sample_batches(rewards, terminal, ends, rng)
+    _, metrics = step(state, batch, jax.random.key(24))
     want = []
     for i in range(n):
         alive, w, y = 1.0, [], []
@@ -350,9 +351,10 @@ def test_distributional_critic_loss_clips_each_step_then_mixes():
         bounded = w @ (mu + np.clip(y - mu, -b, b))
         want.append(-(target - mu) / (s ** 2 + c) * mu - ((mu - bounded) ** 2 - s ** 2) / (s ** 3 + c) * s)
     np.testing.assert_allclose(metrics["critic_loss"], want, rtol=1e-4, atol=1e-4)
-    assert np.any(np.abs(np.array(want) - np.asarray(bounded_loss_setup(1.0, c, window)[2](
-        state, one_sample_batches(rewards, terminal, ends, np.random.default_rng(23)),
-        jax.random.key(24))[1]["critic_loss"])) > 1e-3)  # the bound matters here
+    # The bound matters on these cases: the default td_bound gives another loss.
+    default_bound_step = bounded_loss_setup(1.0, c, window)[2]
+    other = np.asarray(default_bound_step(state, batch, jax.random.key(24))[1]["critic_loss"])
+    assert np.max(np.abs(other - np.array(want))) > 1e-3
 
 
 @pytest.mark.parametrize("algo", ["d2ac", "sac_sdr"])
