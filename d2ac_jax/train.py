@@ -188,15 +188,21 @@ def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = No
             return EXIT_SIGNAL[stop.signum]
 
 
-def check_run_dir(out_dir: str, resume: bool) -> None:
-    """Refuses a fresh run into a directory that holds one, and a resume with nothing to resume.
-
-    Creates nothing, so that ``--dry-run`` makes the same checks as the run.
-    """
+def latest_checkpoint(out_dir: str) -> int | None:
+    """The run directory's latest checkpoint step, None if it has none; creates nothing."""
     from d2ac_jax.checkpoint import Checkpointer
 
     ckpt_dir = os.path.join(out_dir, "checkpoints")
-    has_checkpoint = os.path.isdir(ckpt_dir) and Checkpointer(ckpt_dir).latest_step() is not None
+    return Checkpointer(ckpt_dir).latest_step() if os.path.isdir(ckpt_dir) else None
+
+
+def check_run_dir(out_dir: str, resume: bool, latest_step: int | None) -> None:
+    """Refuses a fresh run into a directory that holds one, and a resume with nothing to resume.
+
+    ``latest_step``: the directory's latest checkpoint (``latest_checkpoint``). The run and
+    ``--dry-run`` make the same checks.
+    """
+    has_checkpoint = latest_step is not None
     if not resume and has_checkpoint:
         raise UsageError(f"{out_dir} already holds a run; continue it with --resume {out_dir} or pick another --out")
     if not resume and os.path.exists(os.path.join(out_dir, "config.yaml")):
@@ -223,9 +229,9 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     console = console or Console(stderr=True, soft_wrap=True)
     started = time.time()
     sched = Schedule.of(cfg)
-    check_run_dir(out_dir, resume)
     os.makedirs(out_dir, exist_ok=True)
     ckpt = Checkpointer(os.path.join(out_dir, "checkpoints"), keep=cfg.keep_checkpoints)
+    check_run_dir(out_dir, resume, ckpt.latest_step())
 
     def write_config():
         with open(os.path.join(out_dir, "config.yaml"), "w") as f:
@@ -455,7 +461,7 @@ def main(argv=None) -> int:
         if args.time_limit is not None and args.time_limit <= 0:
             raise UsageError("--time-limit must be > 0 seconds")
         if args.dry_run:
-            check_run_dir(out_dir, bool(args.resume))
+            check_run_dir(out_dir, bool(args.resume), latest_checkpoint(out_dir))
             return dry_run(cfg, out_dir)
         return train(cfg, out_dir, resume=bool(args.resume), time_limit=args.time_limit,
                      tensorboard=not args.no_tensorboard)

@@ -134,14 +134,18 @@ def critic_setup(algo: str, window: int):
     return config, agent, state, step
 
 
-def known_critic(params, algo, value):
-    """Target critic whose return is ``value`` everywhere (std ~ 0; the 2nd SAC critic is higher)."""
+def known_critic(params, algo, value, std=None):
+    """A critic whose return is ``value`` everywhere (the 2nd SAC critic is higher).
+
+    A distributional one returns N(``value``, ``std``); std ~ 0 (1e-6) when not given.
+    """
     params = jax.tree.map(jnp.zeros_like, params)
     mlp = params["params"]["critics"]["MLP_0"]
     last = f"Dense_{len(HIDDEN)}"
     bias = mlp[last]["bias"]  # [num_critics, outputs]
     if algo in ("d2ac", "dsac"):
-        bias = bias.at[:, 0].set(value).at[:, 1].set(-100.0)  # std = softplus(-100) + 1e-6
+        raw = -100.0 if std is None else np.log(np.expm1(std - 1e-6))  # std = softplus(raw) + 1e-6
+        bias = bias.at[:, 0].set(value).at[:, 1].set(raw)
     else:
         bias = bias.at[0, 0].set(value).at[1, 0].set(value + 2.0)  # clipped double-Q takes the min
     mlp[last]["bias"] = bias
@@ -156,7 +160,8 @@ def one_sample_batches(rewards, terminals, ends, rng):
             "next_obs": f(rng.normal(size=(n, w, OBS)))}
 
 
-def reference_target(r, term, end, v, pmf, gamma):
+def reference_mixture(r, term, end, v, pmf, gamma):
+    """``(weights, step targets)`` of one window, by a plain loop (next value ``v`` everywhere)."""
     w, y = [], []
     alive = 1.0
     for k in range(len(r)):
@@ -165,6 +170,11 @@ def reference_target(r, term, end, v, pmf, gamma):
         alive *= 1 - end[k]
     w = np.array(w)
     w = w / w.sum() if w.sum() > 0 else np.eye(len(r))[0]
+    return w, np.array(y)
+
+
+def reference_target(r, term, end, v, pmf, gamma):
+    w, y = reference_mixture(r, term, end, v, pmf, gamma)
     return float(np.dot(w, y))
 
 
@@ -277,15 +287,6 @@ def test_target_reads_next_obs_of_valid_steps_only():
     assert np.all(np.abs(target(next_obs=([0], 1.0)) - base) > 1e-6)
 
 
-def gaussian_critic(params, mean, std):
-    """A distributional critic whose return is N(``mean``, ``std``) everywhere."""
-    params = jax.tree.map(jnp.zeros_like, params)
-    last = params["params"]["critics"]["MLP_0"][f"Dense_{len(HIDDEN)}"]
-    raw = np.log(np.expm1(std - 1e-6))  # softplus(raw) + 1e-6 = std
-    last["bias"] = last["bias"].at[:, 0].set(mean).at[:, 1].set(raw)
-    return params
-
-
 def clipped_normal_std(c):
     """Standard deviation of clip(N(0, 1), -c, c), by quadrature."""
     x = np.linspace(-c, c, 200_001)
@@ -300,7 +301,7 @@ def test_distributional_target_samples_the_target_critic_return():
     window = 4
     config, agent, state, _ = critic_setup("d2ac", window)
     mu, s, gamma, clip = 5.0, 2.0, config.gamma, config.target_noise_clip
-    state = state.replace(target_critic_params=gaussian_critic(state.target_critic_params, mu, s),
+    state = state.replace(target_critic_params=known_critic(state.target_critic_params, "d2ac", mu, s),
                           log_alpha=jnp.float32(-60.0), pmf=jnp.eye(window)[0])
     n = 4000
     rng = np.random.default_rng(21)
@@ -329,7 +330,7 @@ def test_distributional_critic_loss_clips_each_step_then_mixes():
     value, mu, s = -3.0, 1.0, 1.5  # the target critic's return; the live critic's N(mu, s)
     pmf = np.array([0.1, 0.2, 0.3, 0.4], np.float32)
     state = state.replace(target_critic_params=known_critic(state.target_critic_params, "d2ac", value),
-                          critic_params=gaussian_critic(state.critic_params, mu, s),
+                          critic_params=known_critic(state.critic_params, "d2ac", mu, s),
                           log_alpha=jnp.float32(-60.0), pmf=jnp.asarray(pmf))
     rng = np.random.default_rng(23)
     n = 32
@@ -340,13 +341,7 @@ def test_distributional_critic_loss_clips_each_step_then_mixes():
     _, metrics = step(state, batch, jax.random.key(24))
     want = []
     for i in range(n):
-        alive, w, y = 1.0, [], []
-        for k in range(window):
-            w.append(pmf[k] * alive)
-            y.append(rewards[i, k] + gamma ** max(k, 1) * (1 - terminal[i, k]) * value)
-            alive *= 1 - ends[i, k]
-        w = np.array(w) / sum(w) if sum(w) > 0 else np.eye(window)[0]
-        y = np.array(y)
+        w, y = reference_mixture(rewards[i], terminal[i], ends[i], value, pmf, gamma)
         target = w @ y
         bounded = w @ (mu + np.clip(y - mu, -b, b))
         want.append(-(target - mu) / (s ** 2 + c) * mu - ((mu - bounded) ** 2 - s ** 2) / (s ** 3 + c) * s)
