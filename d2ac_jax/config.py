@@ -167,6 +167,9 @@ class TrainConfig(LearnerConfig):
     eval_every: int = 50_000
     eval_episodes: int = 10
     eval_undelayed: bool = False
+    # Evaluation episodes step with the training envs, in their physics call (evaluation.py):
+    # True, False, or None = on unless the device is a CPU (where every env costs its share).
+    eval_alongside: bool | None = None
     checkpoint_every: int = 500_000
     keep_checkpoints: int = 3
     log_every: int = 10_000

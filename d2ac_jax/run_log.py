@@ -66,10 +66,14 @@ class RunLog:
                      f"{lab['delay'].replace(':', '').replace('/', '_')}_seed_{lab['seed']}" for lab in self.labels]
             self._writers = [SummaryWriter(os.path.join(directory, "tb", n), purge_step=purge_step) for n in names]
 
-    def truncate_after(self, env_steps: int) -> None:
-        """Drops rows logged after ``env_steps`` (the checkpoint a resume starts from)."""
+    def truncate_after(self, env_steps: int, eval_from: int | None = None) -> None:
+        """Drops rows logged after ``env_steps`` (the checkpoint a resume starts from).
+
+        ``eval_from``: also the evaluations of ``env_steps >= eval_from`` (one the resumed run makes again).
+        """
         for stream in STREAMS:
-            rows = [r for r in read_jsonl(self._path(stream, "jsonl")) if r["env_steps"] <= env_steps]
+            last = env_steps if stream != "eval" or eval_from is None else min(env_steps, eval_from - 1)
+            rows = [r for r in read_jsonl(self._path(stream, "jsonl")) if r["env_steps"] <= last]
             self._rewrite(stream, rows)
 
     def write(self, stream: str, env_steps: int, updates: int, wall_time: float,

@@ -65,6 +65,12 @@ class Sweep:
     evaluate: callable  # (policy_params [R], keys [R, 2]) -> returns [R, episodes]
     evaluate_undelayed: callable | None
     finite: callable  # TrainState -> [R] bool
+    # Evaluation alongside training (EvalEpisodes leaves [R, ...]; see evaluation.py):
+    run_alongside: callable  # (TrainState, episodes) -> (TrainState, episodes, metrics [R]), donates both
+    start_eval: callable  # (policy_params [R], keys [R, 2]) -> episodes
+    finish_eval: callable  # episodes -> episodes, stepped alone until every one has ended
+    stop_eval: callable  # episodes -> episodes, all ended (idle: they ride along recording nothing)
+    eval_running: callable  # episodes -> [R] bool
 
     @property
     def num_runs(self) -> int:
@@ -85,13 +91,25 @@ class Sweep:
 
     def abstract_state(self, keys: jax.Array):
         """Shapes, dtypes and shardings of the state ``init(keys)`` would build."""
-        shapes = jax.eval_shape(self.init, keys)
+        return self._sharded(jax.eval_shape(self.init, keys))
+
+    def abstract_episodes(self, keys: jax.Array):
+        """Shapes, dtypes and shardings of the evaluation episodes ``start_eval`` builds for ``keys``' runs."""
+        return self._sharded(jax.eval_shape(self.start_eval, self.abstract_state(keys).agent.policy_params, keys))
+
+    def _sharded(self, shapes):
         if self.sharding is None:
             return shapes
         return jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=self.sharding), shapes)
 
-    def init_and_compile(self, keys: jax.Array):
+    def idle_episodes(self, state, keys: jax.Array):
+        """Evaluation episodes that have all ended: what rides along while no evaluation runs."""
+        return self.stop_eval(self.start_eval(state.agent.policy_params, keys))
+
+    def init_and_compile(self, keys: jax.Array, alongside: bool = False):
         """``(state, run_compiled, seconds)``: ``init(keys)`` and the chunk program, built side by side.
+
+        ``alongside``: compile ``run_alongside`` instead of ``run``.
 
         ``run`` is lowered here, from :meth:`abstract_state`, so it sees this
         thread's JAX settings (context managers such as
@@ -107,7 +125,10 @@ class Sweep:
         worker's compilation has finished: a thread cannot be stopped mid-compile.
         """
         t0 = time.perf_counter()
-        lowered = self.run.lower(self.abstract_state(keys))
+        if alongside:
+            lowered = self.run_alongside.lower(self.abstract_state(keys), self.abstract_episodes(keys))
+        else:
+            lowered = self.run.lower(self.abstract_state(keys))
         lower_s = time.perf_counter() - t0
 
         def compile_run():
@@ -156,12 +177,21 @@ def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int, devices=
             s, m = trainer.run(one, chunk_iterations, one.agent.step)
             return jax.tree.map(lambda x: x[None], (s, m))
 
+        def alongside_one(s, e):
+            one, ep = jax.tree.map(lambda x: x[0], (s, e))
+            out = trainer.run_alongside(one, ep, chunk_iterations, one.agent.step)
+            return jax.tree.map(lambda x: x[None], out)
+
         run = jax.jit(run_one, donate_argnums=0)
+        run_alongside = jax.jit(alongside_one, donate_argnums=(0, 1))
     else:
         # The runs move in lockstep, so run 0's update count is every run's: passed
         # unbatched, it lets the trainer place the actor step statically.
         vmapped = jax.vmap(lambda s, start_step: trainer.run(s, chunk_iterations, start_step), in_axes=(0, None))
         run = jax.jit(lambda s: vmapped(s, s.agent.step[0]), donate_argnums=0, **shard)
+        alongside = jax.vmap(lambda s, e, start_step: trainer.run_alongside(s, e, chunk_iterations, start_step),
+                             in_axes=(0, 0, None))
+        run_alongside = jax.jit(lambda s, e: alongside(s, e, s.agent.step[0]), donate_argnums=(0, 1), **shard)
 
     def evaluator(delayed):
         fn = jax.vmap(make_evaluate(trainer, delayed=delayed))
@@ -169,5 +199,11 @@ def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int, devices=
 
     undelayed = evaluator(False) if trainer.config.eval_undelayed else None
     finite = jax.jit(lambda s: all_finite(s.agent))
+    episodes = trainer.evaluator
+    start_eval = jax.jit(lambda params, keys: jax.vmap(episodes.start)(params, keys, delay_index), **shard)
     return Sweep(trainer=trainer, num_seeds=num_seeds, chunk_iterations=chunk_iterations, sharding=sharding,
-                 init=init, run=run, evaluate=evaluator(True), evaluate_undelayed=undelayed, finite=finite)
+                 init=init, run=run, evaluate=evaluator(True), evaluate_undelayed=undelayed, finite=finite,
+                 run_alongside=run_alongside, start_eval=start_eval,
+                 finish_eval=jax.jit(jax.vmap(episodes.finish), donate_argnums=0, **shard),
+                 stop_eval=jax.jit(jax.vmap(episodes.stopped), donate_argnums=0, **shard),
+                 eval_running=jax.jit(jax.vmap(episodes.running)))

@@ -22,8 +22,8 @@ import time
 EXIT_OK, EXIT_NAN, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 # Keys that may change when resuming: they do not change the state's shapes or the update.
-RESUMABLE_KEYS = ("total_steps", "eval_every", "eval_episodes", "eval_undelayed", "checkpoint_every",
-                  "keep_checkpoints", "log_every")
+RESUMABLE_KEYS = ("total_steps", "eval_every", "eval_episodes", "eval_undelayed", "eval_alongside",
+                  "checkpoint_every", "keep_checkpoints", "log_every")
 REPO_CONFIGS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
 
 
@@ -251,6 +251,14 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                   f"{cfg.action_delay}; {runs_text} x {cfg.num_envs} envs on {sweep.devices} "
                   f"{device.platform} device(s) ({device.device_kind}), jax {jax.__version__}")
 
+    # Evaluation episodes ride along in the chunk program (evaluation.py); they are not
+    # checkpointed: every save waits for a running evaluation, and starts none.
+    alongside = cfg.eval_alongside if cfg.eval_alongside is not None else device.platform != "cpu"
+    eval_seed_keys = sweep.run_keys(cfg.seed + 1_000_003)
+
+    def eval_keys(env_steps: int):
+        return jax.vmap(lambda k: jax.random.fold_in(k, env_steps))(eval_seed_keys)
+
     progress_meta = {"iterations": 0, "wall_time": 0.0, "next_eval": 0, "next_checkpoint": cfg.checkpoint_every}
     t0 = time.time()
     if resume:
@@ -260,10 +268,15 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         progress_meta.update(meta["progress"])
         console.print(f"resumed from env step {step} ({ckpt.directory}/{step}) in {time.time() - t0:.1f} s")
         t0 = time.time()
-        run = sweep.run.lower(state).compile()
+        # Lowered from the abstract state, as a fresh run's is: from the restored arrays (committed to
+        # their device) the program would differ from the fresh run's, and miss its compilation cache.
+        if alongside:
+            run = sweep.run_alongside.lower(sweep.abstract_state(keys), sweep.abstract_episodes(keys)).compile()
+        else:
+            run = sweep.run.lower(sweep.abstract_state(keys)).compile()
         compiled_text = f"in {time.time() - t0:.1f} s"
     else:
-        state, run, seconds = sweep.init_and_compile(keys)
+        state, run, seconds = sweep.init_and_compile(keys, alongside=alongside)
         console.print(f"initialised and warmed up ({sched.warmup_env_steps} random env steps per seed) "
                       f"in {seconds['init']:.1f} s")
         compiled_text = f"in {seconds['compile']:.1f} s, alongside the initialisation ({time.time() - t0:.1f} s for both)"
@@ -272,13 +285,21 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                  purge_step=sched.env_steps(iterations) + 1 if resume else None,
                  delays=list(cfg.delay_sweep) or None)
     last_eval = {"text": "-"}
+
+    def eval_due() -> bool:
+        return sched.env_steps(iterations) >= progress_meta["next_eval"] + cfg.eval_every
+
     if resume:
-        log.truncate_after(sched.env_steps(iterations))
+        # An evaluation due at the checkpoint starts again below (saves come before starts), so
+        # its rows, if a later chunk had logged them before the process ended, go too.
+        due_at = sched.env_steps(iterations) if alongside and eval_due() else None
+        log.truncate_after(sched.env_steps(iterations), eval_from=due_at)
         last_eval.update(_last_eval(out_dir))
 
     console.print(f"compiled a chunk of {sched.chunk_iterations} iterations "
                   f"({sched.chunk_iterations * cfg.num_envs} env steps, "
-                  f"{sched.updates(sched.chunk_iterations)} updates per seed) {compiled_text}")
+                  f"{sched.updates(sched.chunk_iterations)} updates per seed) {compiled_text}"
+                  + ("; evaluation episodes step alongside training" if alongside else ""))
 
     wall_before = progress_meta["wall_time"] - (time.time() - started)
     saved_at = {"env_steps": ckpt.latest_step() if resume else None}
@@ -287,6 +308,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         return wall_before + (time.time() - started)
 
     def save(reason: str):
+        report(collect_evaluation(wait=True))  # so that no evaluation is lost with the process
         env_steps = sched.env_steps(iterations)
         if saved_at["env_steps"] == env_steps:  # this state is already saved (e.g. periodic, then a signal)
             return
@@ -296,18 +318,51 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         ckpt.save(env_steps, state, meta)
         console.print(f"checkpoint ({reason}) at env step {env_steps}: {ckpt.directory}/{env_steps}")
 
-    def evaluate():
-        env_steps = sched.env_steps(iterations)
-        eval_keys = jax.vmap(lambda k: jax.random.fold_in(k, env_steps))(sweep.run_keys(cfg.seed + 1_000_003))
-        returns = np.asarray(jax.device_get(sweep.evaluate(state.agent.policy_params, eval_keys)))
+    def undelayed_returns(env_steps: int):
+        if sweep.evaluate_undelayed is None:
+            return None
+        return np.asarray(jax.device_get(sweep.evaluate_undelayed(state.agent.policy_params, eval_keys(env_steps))))
+
+    def log_eval(env_steps: int, updates: int, returns: np.ndarray, undelayed: np.ndarray | None) -> str:
         mean, sem = np.array([mean_and_sem(r) for r in returns]).T  # per run, over its episodes
         metrics = {"return_mean": mean, "return_sem": sem}
-        if sweep.evaluate_undelayed is not None:
-            undelayed = np.asarray(jax.device_get(sweep.evaluate_undelayed(state.agent.policy_params, eval_keys)))
+        if undelayed is not None:
             metrics["undelayed_return_mean"] = undelayed.mean(axis=1)
-        log.write("eval", env_steps, sched.updates(iterations), wall(), metrics)
+        log.write("eval", env_steps, updates, wall(), metrics)
         last_eval.update(_eval_summary(metrics["return_mean"].tolist(), log.labels))
         return last_eval["text"]
+
+    def evaluate() -> str:
+        """Evaluates the current policy now, between chunks."""
+        env_steps = sched.env_steps(iterations)
+        returns = np.asarray(jax.device_get(sweep.evaluate(state.agent.policy_params, eval_keys(env_steps))))
+        return log_eval(env_steps, sched.updates(iterations), returns, undelayed_returns(env_steps))
+
+    # alongside: the episodes that ride in every chunk (ended ones between evaluations), and
+    # (env steps, updates, undelayed returns) of the evaluation running in them, if one is.
+    riding = {"episodes": None, "started": None}
+
+    def start_evaluation():
+        """Starts evaluating the current policy alongside the next chunks (the same episodes as evaluate())."""
+        env_steps = sched.env_steps(iterations)
+        riding["episodes"] = sweep.start_eval(state.agent.policy_params, eval_keys(env_steps))
+        riding["started"] = (env_steps, sched.updates(iterations), undelayed_returns(env_steps))
+
+    def collect_evaluation(wait: bool) -> tuple[int, str] | None:
+        """Logs the riding evaluation once it has ended (``wait``: steps it alone to its end first).
+
+        Returns (the env steps it is of, its summary text), or None while none has ended.
+        """
+        if riding["started"] is None:
+            return None
+        if wait:
+            riding["episodes"] = sweep.finish_eval(riding["episodes"])
+        elif np.any(jax.device_get(sweep.eval_running(riding["episodes"]))):
+            return None
+        returns = np.asarray(jax.device_get(riding["episodes"].returns))
+        env_steps, updates, undelayed = riding["started"]
+        riding["started"] = None
+        return env_steps, log_eval(env_steps, updates, returns, undelayed)
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -319,13 +374,29 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     with Progress(*columns, console=console, disable=not console.is_terminal) as bar:
         task = bar.add_task("training", total=sched.env_steps(sched.total_iterations),
                             completed=sched.env_steps(iterations), rates="", eval="-")
-        if iterations == 0 and not resume:
+        shown = {"rates": ""}
+
+        def report(evaluation: tuple[int, str] | None):
+            """Prints an evaluation's line where no progress bar shows it."""
+            if evaluation is not None and not console.is_terminal:
+                console.print(f"env step {evaluation[0]:,}: eval return {evaluation[1]} over seeds; {shown['rates']}")
+
+        if alongside:
+            if iterations == 0 and not resume or eval_due():  # resumed: the evaluation due at the checkpoint
+                start_evaluation()
+                progress_meta["next_eval"] = sched.env_steps(iterations)
+            else:
+                riding["episodes"] = sweep.idle_episodes(state, eval_seed_keys)
+        elif iterations == 0 and not resume:
             evaluate()
             progress_meta["next_eval"] = sched.env_steps(0)
         chunk_seconds = 0.0
         while iterations < sched.total_iterations:
             t0 = time.time()
-            new_state, metrics = run(state)
+            if alongside:
+                new_state, riding["episodes"], metrics = run(state, riding["episodes"])  # donates both
+            else:
+                new_state, metrics = run(state)
             metrics = jax.device_get(metrics)
             finite = np.asarray(jax.device_get(sweep.finite(new_state)))
             chunk_seconds = time.time() - t0
@@ -347,16 +418,20 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
             env_steps = sched.env_steps(iterations)
             rate_env = sched.chunk_iterations * cfg.num_envs * runs / chunk_seconds
             rate_upd = sched.updates(sched.chunk_iterations) * runs / chunk_seconds
+            shown["rates"] = f"{rate_env:,.0f} env steps/s, {rate_upd:,.0f} updates/s (all runs)"
             log.write("train", env_steps, sched.updates(iterations), wall(),
                       {**metrics, "env_steps_per_s": np.full(runs, rate_env / runs),
                        "updates_per_s": np.full(runs, rate_upd / runs)})
             finished = iterations >= sched.total_iterations
-            if env_steps >= progress_meta["next_eval"] + cfg.eval_every or finished:
-                text = evaluate()
+            if alongside:
+                report(collect_evaluation(wait=finished))
+                if finished:  # the final evaluation, now
+                    start_evaluation()
+                    report(collect_evaluation(wait=True))
+                    progress_meta["next_eval"] = env_steps
+            elif eval_due() or finished:
+                report((env_steps, evaluate()))
                 progress_meta["next_eval"] = env_steps
-                if not console.is_terminal:
-                    console.print(f"env step {env_steps:,}: eval return {text} over seeds; "
-                                  f"{rate_env:,.0f} env steps/s, {rate_upd:,.0f} updates/s (all runs)")
             bar.update(task, completed=env_steps, eval=last_eval["text"],
                        rates=f"{rate_env:,.0f} env/s {rate_upd:,.0f} upd/s")
             if finished:
@@ -375,6 +450,10 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                 save("time limit")
                 console.print(f"time limit reached; resume with python -m d2ac_jax.train --resume {out_dir}")
                 break
+            if alongside and eval_due():  # after the saves: a checkpoint never holds a running evaluation
+                report(collect_evaluation(wait=True))  # one evaluation at a time
+                start_evaluation()
+                progress_meta["next_eval"] = env_steps
         log.flush()
     log.close()
 

@@ -13,6 +13,11 @@ updates on sampled windows. Both are pure and vmap over seeds::
     state = init(jax.random.split(jax.random.key(0), 8))
     state, metrics = run(state)      # metrics: [8] per key
 
+``trainer.run_alongside(state, episodes, n)`` does the same while the
+evaluation ``episodes`` (``trainer.evaluator.start(...)``) ride along: their
+envs step in the training envs' physics call, under the deterministic policy
+with the parameters they started with (``evaluation.py``).
+
 (``sweep.make_sweep`` also passes the runs' shared update count unbatched,
 ``trainer.run(s, n, start_step)``, which keeps an ``updates_per_step`` that is
 not a multiple of ``policy_delay`` from running the actor step on every update.)
@@ -33,6 +38,7 @@ from d2ac_jax import delays as delays_lib
 from d2ac_jax.config import TrainConfig
 from d2ac_jax.envs import TrainingEnv, make_env
 from d2ac_jax.envs.training import AutoResetState
+from d2ac_jax.evaluation import EvalEpisodes, Evaluator, make_evaluator
 
 __all__ = ["TrainState", "Trainer", "make_train", "make_update_loop", "transition_row"]
 
@@ -71,6 +77,9 @@ class Trainer:
     delay_table: DelayTable
     init: Callable[..., TrainState] = struct.field(pytree_node=False)
     run: Callable[[TrainState, int], tuple[TrainState, dict]] = struct.field(pytree_node=False)
+    evaluator: Evaluator = struct.field(pytree_node=False)
+    run_alongside: Callable[[TrainState, EvalEpisodes, int], tuple[TrainState, EvalEpisodes, dict]] = struct.field(
+        pytree_node=False)
 
 
 def transition_row(env_state: AutoResetState, action: jax.Array, next_state: AutoResetState,
@@ -233,9 +242,18 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
     n = config.num_envs
     warmup_iterations = config.warmup_iterations_for(window)
 
-    def env_step(state: TrainState, action: jax.Array) -> tuple[TrainState, dict]:
+    evaluator = make_evaluator(env.env, agent.act_deterministic, delay_table, config.episode_length,
+                               config.eval_episodes)
+
+    def env_step(state: TrainState, action: jax.Array, riders: EvalEpisodes | None = None
+                 ) -> tuple[TrainState, dict, EvalEpisodes | None]:
+        """One vector step (and the evaluation episodes ``riders``, in the same physics call)."""
         with jax.named_scope("env_step"):  # scopes: profiles attribute device time per phase
-            next_env = env.step(state.env, action)
+            if riders is None:
+                next_env = env.step(state.env, action)
+            else:
+                next_env, stepped = env.step_with(state.env, action, riders.env, evaluator.action(riders))
+                riders = evaluator.record(riders, stepped)
         with jax.named_scope("buffer_insert"):
             buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env, augmented))
         ret = state.episode_return + next_env.reward
@@ -246,7 +264,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
                     "episodes": jnp.sum(done).astype(jnp.float32)}
         state = state.replace(env=next_env, buffer=buf, episode_return=jnp.where(done, 0.0, ret),
                               episode_length=jnp.where(done, 0, length), env_steps=state.env_steps + n)
-        return state, episodes
+        return state, episodes, riders
 
     def init(key: jax.Array, delay_index: jax.Array | int = 0) -> TrainState:
         """A fresh run of delay setting ``delay_index``, its buffer filled by the warm-up."""
@@ -276,17 +294,18 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
 
     update_many = make_update_loop(agent, config)
 
-    def iteration(state: TrainState, start_step: jax.Array | None):
+    def iteration(carry: tuple[TrainState, EvalEpisodes | None], start_step: jax.Array | None):
+        state, riders = carry
         key, act_key, update_key = jax.random.split(state.key, 3)
         action = agent.act(state.agent.policy_params, state.env.obs, act_key,
                            history=state.env.info["action_history"])
-        state, episodes = env_step(state.replace(key=key), action)
+        state, episodes, riders = env_step(state.replace(key=key), action, riders)
 
         agent_state, metrics = update_many(
             state.agent, lambda k: buffer_lib.sample(state.buffer, k, config.batch_size, window), update_key,
             start_step)
         state = state.replace(agent=agent_state, iterations=state.iterations + 1)
-        return state, (jax.tree.map(jnp.sum, metrics), episodes)
+        return (state, riders), (jax.tree.map(jnp.sum, metrics), episodes)
 
     def run(state: TrainState, n_iterations: int, start_step: jax.Array | None = None) -> tuple[TrainState, dict]:
         """``n_iterations`` (a Python int) iterations; returns chunk-mean metrics.
@@ -299,11 +318,17 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         ``episode_return`` is the mean agent return of the episodes that ended
         in the chunk (NaN if none did), under the stochastic training policy.
         """
+        state, _, metrics = run_alongside(state, None, n_iterations, start_step)
+        return state, metrics
+
+    def run_alongside(state: TrainState, riders: EvalEpisodes | None, n_iterations: int,
+                      start_step: jax.Array | None = None) -> tuple[TrainState, EvalEpisodes | None, dict]:
+        """:func:`run`, with the evaluation episodes ``riders`` stepped alongside; returns them advanced."""
         if start_step is None:
             xs = None
         else:  # the iterations' start steps: unbatched, as start_step is
             xs = start_step + jnp.arange(n_iterations, dtype=jnp.int32) * config.updates_per_step
-        state, (sums, episodes) = jax.lax.scan(iteration, state, xs, length=n_iterations)
+        (state, riders), (sums, episodes) = jax.lax.scan(iteration, (state, riders), xs, length=n_iterations)
         sums = jax.tree.map(jnp.sum, sums)
         episodes = jax.tree.map(jnp.sum, episodes)
         updates = float(n_iterations * config.updates_per_step)
@@ -316,6 +341,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         metrics["episode_length"] = jnp.where(count > 0, episodes["episode_length_sum"] / jnp.maximum(count, 1),
                                               jnp.nan)
         metrics["episodes"] = count
-        return state, metrics
+        return state, riders, metrics
 
-    return Trainer(config=config, env=env, agent=agent, delay_table=delay_table, init=init, run=run)
+    return Trainer(config=config, env=env, agent=agent, delay_table=delay_table, init=init, run=run,
+                   evaluator=evaluator, run_alongside=run_alongside)

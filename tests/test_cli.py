@@ -256,6 +256,22 @@ def test_resume_is_exact_under_random_delays(cache_dir, tmp_path):
     assert leaves_equal(a, h)
 
 
+def test_resume_compiles_nothing_new(cache_dir, tmp_path):
+    """A resumed run's chunk program is the fresh run's, so the compilation cache has it (lowered
+    from the restored, device-committed arrays it was another program: a miss, 15.6 s against 3.9 s
+    for a small hopper run on the 2-core CPU)."""
+    out = str(tmp_path / "run")
+    rc, err = cli(TINY + NO_TB + ["--seeds", 2, "--total-steps", 1000, "--out", out])
+    assert rc == 0, err
+    def programs():  # the sweep's jitted lambdas (init, the chunk, evaluation), not restore's small ops
+        return {f for f in os.listdir(cache_dir) if f.startswith("jit__lambda")}
+
+    before = programs()
+    rc, err = cli(["--resume", out, "--total-steps", 1400] + NO_TB)
+    assert rc == 0 and "resumed from env step 1000" in err, err
+    assert programs() == before
+
+
 def test_resume_logs_have_no_duplicates(straight, halves):
     out_h = halves[0]
     rows_h = read_jsonl(os.path.join(out_h, "train.jsonl"))
@@ -528,16 +544,63 @@ def test_signal_checkpoints_and_resumes(cache_dir, tmp_path, sig, code, every, w
     assert len(keys) == len(set(keys))
 
 
+# ---------------------------------------------------------------------------------------------- evaluation alongside
+
+ALONG = ["--set", "eval_alongside=true"]  # on a CPU it is off unless asked for
+
+
+def _rows(run_dir, stream):
+    return [{k: v for k, v in r.items() if k not in TIME_COLUMNS} for r in read_jsonl(os.path.join(run_dir, f"{stream}.jsonl"))]
+
+
+def test_alongside_run_equals_run_evaluating_between_chunks(straight, tmp_path):
+    """The straight run again with its evaluations riding along: the same evaluations, training and state."""
+    out = str(tmp_path / "run")
+    rc, err = cli(TINY + NO_TB + ALONG + ["--seeds", 2, "--total-steps", N, "--out", out])
+    assert rc == 0, err
+    assert "evaluation episodes step alongside training" in err
+    assert "evaluation episodes" not in straight[1]
+    assert _rows(out, "eval") == _rows(straight[0], "eval")
+    assert _rows(out, "train") == _rows(straight[0], "train")
+    assert leaves_equal(restore(out)[0], restore(straight[0])[0])
+    assert summary(out)["eval_return"] == summary(straight[0])["eval_return"]
+
+
+def test_alongside_evaluation_due_at_a_stop_runs_after_the_resume(cache_dir, tmp_path):
+    """An evaluation due when --time-limit stops the run is not checkpointed half-done: the resumed
+    run makes it, from the checkpoint's policy; a stale row of it (logged, then the process died) goes."""
+    args = TINY + NO_TB + ALONG + ["--seeds", 2, "--total-steps", 1400, "--eval-every", 400]
+    straight_out, stopped = str(tmp_path / "straight"), str(tmp_path / "stopped")
+    rc, err = cli(args + ["--out", straight_out])
+    assert rc == 0, err
+    rc, err = cli(args + ["--time-limit", 1, "--out", stopped])
+    assert rc == 0 and "time limit reached" in err, err
+    assert summary(stopped)["env_steps"] == 600  # the first chunk's end, where an evaluation is due
+    assert [r["env_steps"] for r in read_jsonl(os.path.join(stopped, "eval.jsonl"))] == [200, 200]
+    stale = {**read_jsonl(os.path.join(stopped, "eval.jsonl"))[0], "env_steps": 600, "return_mean": 12345.0}
+    with open(os.path.join(stopped, "eval.jsonl"), "a") as f:
+        f.write(json.dumps(stale) + "\n")
+    rc, err = cli(["--resume", stopped] + NO_TB)
+    assert rc == 0, err
+    evals = _rows(stopped, "eval")
+    assert [(r["seed"], r["env_steps"]) for r in evals] == [(s, e) for e in (200, 600, 1000, 1400) for s in (0, 1)]
+    assert evals == _rows(straight_out, "eval")
+    assert _rows(stopped, "train") == _rows(straight_out, "train")
+
+
 # ---------------------------------------------------------------------------------------------- devices
 
 def test_seeds_sharded_over_two_devices(cache_dir, straight, tmp_path):
+    """Half the run evaluating between chunks, the resumed half with evaluations alongside training."""
     out = str(tmp_path / "run")
-    p = subprocess.run([sys.executable, "-m", "d2ac_jax.train", *map(str, TINY), *NO_TB, "--seeds", "2",
-                        "--total-steps", str(N), "--out", out],
-                       cwd=REPO, env=sub_env(cache_dir, XLA_FLAGS="--xla_force_host_platform_device_count=2"),
-                       capture_output=True, text=True, timeout=400)
-    assert p.returncode == 0, p.stderr
-    assert "2 seed(s) x 4 envs on 2 cpu device(s)" in p.stderr
+    for args in ([*map(str, TINY), "--seeds", "2", "--total-steps", str(HALF), "--out", out],
+                 ["--resume", out, "--total-steps", str(N), *ALONG]):
+        p = subprocess.run([sys.executable, "-m", "d2ac_jax.train", *args, *NO_TB],
+                           cwd=REPO, env=sub_env(cache_dir, XLA_FLAGS="--xla_force_host_platform_device_count=2"),
+                           capture_output=True, text=True, timeout=400)
+        assert p.returncode == 0, p.stderr
+        assert "2 seed(s) x 4 envs on 2 cpu device(s)" in p.stderr
+    assert "evaluation episodes step alongside training" in p.stderr
     # Restored on this 1-device process, and compared with the 1-device run of the same seeds.
     d, meta = restore(out)
     a, _ = restore(straight[0])

@@ -143,3 +143,96 @@ def test_mean_and_sem_matches_numpy():
     # One value: no spread to estimate.
     assert mean_and_sem([7.5]) == (7.5, 0.0)
     assert mean_and_sem(jnp.asarray([1.0, 1.0, 1.0])) == (1.0, 0.0)
+
+
+# ---------------------------------------------------------------------------------------------- alongside training
+
+def _sweep(chunk_iterations, **kw):
+    from d2ac_jax.sweep import make_sweep
+
+    trainer = _trainer(**{"num_seeds": 2, "warmup_steps": 20, **kw})
+    return make_sweep(trainer, 2, chunk_iterations)
+
+
+def _leaves_equal(a, b):
+    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+    return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
+
+
+def test_alongside_counter_earns_every_reward():
+    """Counter env, uniform delays: episodes that ride along with training earn 1 + ... + L each, as
+    every policy does, and have all ended once a chunk outlasts the horizon."""
+    length = 12
+    sweep = _sweep(40, env="counter", episode_length=length, obs_delay="uniform", eval_episodes=3)
+    assert sweep.trainer.evaluator.horizon < 40
+    keys = sweep.run_keys(0)
+    state = sweep.init(keys)
+    episodes = sweep.start_eval(state.agent.policy_params, sweep.run_keys(9))
+    assert np.all(np.asarray(sweep.eval_running(episodes)))
+    state, episodes, _ = sweep.run_alongside(state, episodes)
+    assert not np.any(np.asarray(sweep.eval_running(episodes)))
+    np.testing.assert_array_equal(np.asarray(episodes.returns), np.full((2, 3), length * (length + 1) / 2))
+
+
+@pytest.fixture(scope="module")
+def point_sweep():
+    """Point env, two delay settings x 2 seeds; chunks of 10 iterations, shorter than an episode."""
+    sweep = _sweep(10, env="point", episode_length=25, delay_sweep=("gamma", "constant:2"), eval_episodes=3)
+    assert sweep.trainer.evaluator.horizon > 10
+    return sweep
+
+
+def test_alongside_changes_no_training_and_equals_evaluate(point_sweep):
+    sweep = point_sweep
+    keys = sweep.run_keys(0)
+    eval_keys = sweep.run_keys(7)
+    alone, _ = sweep.run(sweep.init(keys))
+    state = sweep.init(keys)
+    want = np.asarray(sweep.evaluate(state.agent.policy_params, eval_keys))
+    episodes = sweep.start_eval(state.agent.policy_params, eval_keys)
+    state, episodes, _ = sweep.run_alongside(state, episodes)
+    # The training envs, buffer, learner and keys are those of the run without riders.
+    assert _leaves_equal(state, alone)
+    # A chunk is shorter than the episodes: they are still running; alone, they end as evaluate's do.
+    assert np.all(np.asarray(sweep.eval_running(episodes)))
+    assert int(np.asarray(episodes.t)[0]) == 10
+    episodes = sweep.finish_eval(episodes)
+    assert not np.any(np.asarray(sweep.eval_running(episodes)))
+    np.testing.assert_array_equal(np.asarray(episodes.returns), want)
+    assert len(np.unique(want)) == want.size  # each run and episode its own: nothing to confuse
+    # Ended episodes ride on without recording anything.
+    state, episodes, _ = sweep.run_alongside(state, episodes)
+    np.testing.assert_array_equal(np.asarray(episodes.returns), want)
+
+
+def test_alongside_from_any_step_equals_evaluate(point_sweep):
+    """Episodes started from the policy after a chunk, ridden over two chunks (partly ended), then finished."""
+    sweep = point_sweep
+    state = sweep.init(sweep.run_keys(1))
+    state, _ = sweep.run(state)
+    eval_keys = sweep.run_keys(3)
+    want = np.asarray(sweep.evaluate(state.agent.policy_params, eval_keys))
+    params = jax.tree.map(np.asarray, state.agent.policy_params)
+    episodes = sweep.start_eval(state.agent.policy_params, eval_keys)
+    for _ in range(2):
+        state, episodes, _ = sweep.run_alongside(state, episodes)
+    # The episodes keep the parameters they started with, while training changed the policy's.
+    assert _leaves_equal(episodes.params, params)
+    assert not _leaves_equal(state.agent.policy_params, params)
+    np.testing.assert_array_equal(np.asarray(sweep.finish_eval(episodes).returns), want)
+
+
+@pytest.mark.slow
+def test_alongside_mjx_hopper_equals_evaluate():
+    """MJX hopper: the riders' physics batched with the training envs' gives evaluate's returns
+    (to float32 rounding: XLA may fuse the wider batch differently) and leaves training bitwise as is."""
+    sweep = _sweep(40, env="hopper", episode_length=25, delay_sweep=("gamma", "constant:2"), eval_episodes=3,
+                   algo="d2ac")
+    keys, eval_keys = sweep.run_keys(0), sweep.run_keys(7)
+    alone, _ = sweep.run(sweep.init(keys))
+    state = sweep.init(keys)
+    want = np.asarray(sweep.evaluate(state.agent.policy_params, eval_keys))
+    state, episodes, _ = sweep.run_alongside(state, sweep.start_eval(state.agent.policy_params, eval_keys))
+    assert _leaves_equal(state, alone)
+    assert not np.any(np.asarray(sweep.eval_running(episodes)))
+    np.testing.assert_allclose(np.asarray(episodes.returns), want, rtol=1e-5, atol=1e-5)

@@ -90,7 +90,23 @@ class TrainingEnv:
 
     def step(self, state: AutoResetState, action: jax.Array) -> AutoResetState:
         """Steps all envs with ``action`` ``[num_envs, act_dim]``; resets the finished."""
-        stepped = jax.vmap(self.env.step)(state.env, action)
+        return self._auto_reset(state, jax.vmap(self.env.step)(state.env, action))
+
+    def step_with(self, state: AutoResetState, action: jax.Array, riders: DelayedState,
+                  rider_action: jax.Array) -> tuple[AutoResetState, DelayedState]:
+        """:meth:`step`, and ``riders`` (``[E, ...]`` states of the same ``DelayedEnv``) in the same call.
+
+        The riders (evaluation episodes) join the training envs' batch for one
+        vmapped step, so the physics runs once over ``num_envs + E`` envs; they
+        are not auto-reset. Each env's step is the one :meth:`step` would take.
+        """
+        n = action.shape[0]
+        both = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), state.env, riders)
+        stepped = jax.vmap(self.env.step)(both, jnp.concatenate([action, rider_action]))
+        train = jax.tree.map(lambda x: x[:n], stepped)
+        return self._auto_reset(state, train), jax.tree.map(lambda x: x[n:], stepped)
+
+    def _auto_reset(self, state: AutoResetState, stepped: DelayedState) -> AutoResetState:
         fresh = jax.vmap(self.env.reset_from)(state.first_inner, stepped.queues.key, stepped.queues.obs_pmf,
                                               stepped.queues.action_pmf, stepped.queues.history_used)
         # The reset replaces the queues and physics but not what this step reported.
