@@ -290,9 +290,9 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         return sched.env_steps(iterations) >= progress_meta["next_eval"] + cfg.eval_every
 
     if resume:
-        # An evaluation due at the checkpoint starts again below (saves come before starts), so
-        # its rows, if a later chunk had logged them before the process ended, go too.
-        due_at = sched.env_steps(iterations) if alongside and eval_due() else None
+        # An evaluation due at the checkpoint (a run alongside saves before it starts one) is made
+        # below, so its rows, if a later chunk had logged them before the process ended, go too.
+        due_at = sched.env_steps(iterations) if eval_due() else None
         log.truncate_after(sched.env_steps(iterations), eval_from=due_at)
         last_eval.update(_last_eval(out_dir))
 
@@ -323,12 +323,14 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
             return None
         return np.asarray(jax.device_get(sweep.evaluate_undelayed(state.agent.policy_params, eval_keys(env_steps))))
 
-    def log_eval(env_steps: int, updates: int, returns: np.ndarray, undelayed: np.ndarray | None) -> str:
+    def log_eval(env_steps: int, updates: int, returns: np.ndarray, undelayed: np.ndarray | None,
+                 wall_time: float | None = None) -> str:
+        """Logs an evaluation; ``wall_time``: when its policy was taken (default now)."""
         mean, sem = np.array([mean_and_sem(r) for r in returns]).T  # per run, over its episodes
         metrics = {"return_mean": mean, "return_sem": sem}
         if undelayed is not None:
             metrics["undelayed_return_mean"] = undelayed.mean(axis=1)
-        log.write("eval", env_steps, updates, wall(), metrics)
+        log.write("eval", env_steps, updates, wall() if wall_time is None else wall_time, metrics)
         last_eval.update(_eval_summary(metrics["return_mean"].tolist(), log.labels))
         return last_eval["text"]
 
@@ -346,7 +348,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         """Starts evaluating the current policy alongside the next chunks (the same episodes as evaluate())."""
         env_steps = sched.env_steps(iterations)
         riding["episodes"] = sweep.start_eval(state.agent.policy_params, eval_keys(env_steps))
-        riding["started"] = (env_steps, sched.updates(iterations), undelayed_returns(env_steps))
+        riding["started"] = (env_steps, sched.updates(iterations), undelayed_returns(env_steps), wall())
 
     def collect_evaluation(wait: bool) -> tuple[int, str] | None:
         """Logs the riding evaluation once it has ended (``wait``: steps it alone to its end first).
@@ -360,9 +362,9 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         elif np.any(jax.device_get(sweep.eval_running(riding["episodes"]))):
             return None
         returns = np.asarray(jax.device_get(riding["episodes"].returns))
-        env_steps, updates, undelayed = riding["started"]
+        env_steps, updates, undelayed, wall_time = riding["started"]
         riding["started"] = None
-        return env_steps, log_eval(env_steps, updates, returns, undelayed)
+        return env_steps, log_eval(env_steps, updates, returns, undelayed, wall_time)
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -381,15 +383,15 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
             if evaluation is not None and not console.is_terminal:
                 console.print(f"env step {evaluation[0]:,}: eval return {evaluation[1]} over seeds; {shown['rates']}")
 
-        if alongside:
-            if iterations == 0 and not resume or eval_due():  # resumed: the evaluation due at the checkpoint
+        # The first evaluation; resumed: the one due at the checkpoint, if any.
+        if iterations == 0 and not resume or eval_due():
+            if alongside:
                 start_evaluation()
-                progress_meta["next_eval"] = sched.env_steps(iterations)
             else:
-                riding["episodes"] = sweep.idle_episodes(state, eval_seed_keys)
-        elif iterations == 0 and not resume:
-            evaluate()
-            progress_meta["next_eval"] = sched.env_steps(0)
+                report((sched.env_steps(iterations), evaluate()))
+            progress_meta["next_eval"] = sched.env_steps(iterations)
+        if alongside and riding["started"] is None:
+            riding["episodes"] = sweep.idle_episodes(state, eval_seed_keys)
         chunk_seconds = 0.0
         while iterations < sched.total_iterations:
             t0 = time.time()
@@ -454,6 +456,8 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                 report(collect_evaluation(wait=True))  # one evaluation at a time
                 start_evaluation()
                 progress_meta["next_eval"] = env_steps
+        # Still running (a NaN stop, or a resume with nothing left to train): made to its end, not lost.
+        report(collect_evaluation(wait=True))
         log.flush()
     log.close()
 

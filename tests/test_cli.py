@@ -38,6 +38,7 @@ TINY = ["--env", "point", "--set", "hidden=[32,32]", "--set", "episode_length=20
 NO_TB = ["--no-tensorboard"]
 N, HALF = 3400, 1800
 TIME_COLUMNS = {"wall_time", "env_steps_per_s", "updates_per_s"}
+ALONG = ["--set", "eval_alongside=true"]  # on a CPU it is off unless asked for
 
 
 # ---------------------------------------------------------------------------------------------- helpers
@@ -259,14 +260,20 @@ def test_resume_is_exact_under_random_delays(cache_dir, tmp_path):
 def test_resume_compiles_nothing_new(cache_dir, tmp_path):
     """A resumed run's chunk program is the fresh run's, so the compilation cache has it (lowered
     from the restored, device-committed arrays it was another program: a miss, 15.6 s against 3.9 s
-    for a small hopper run on the 2-core CPU)."""
+    for a small hopper run on the 2-core CPU). A batch size no other test of this module uses, so
+    that no earlier resume has put the program in the module's cache."""
     out = str(tmp_path / "run")
-    rc, err = cli(TINY + NO_TB + ["--seeds", 2, "--total-steps", 1000, "--out", out])
+    rc, err = cli(TINY + NO_TB + ALONG + ["--seeds", 2, "--set", "batch_size=24", "--total-steps", 1000,
+                                          "--out", out])
     assert rc == 0, err
-    def programs():  # the sweep's jitted lambdas (init, the chunk, evaluation), not restore's small ops
-        return {f for f in os.listdir(cache_dir) if f.startswith("jit__lambda")}
+    def programs():
+        # The chunk programs (fresh, a resumed run's) are by far the largest entries here, over
+        # 500 kB; small ones (restore's ops, starting evaluation episodes from restored
+        # parameters, 50 kB) may be new.
+        return {f for f in os.listdir(cache_dir) if os.path.getsize(os.path.join(cache_dir, f)) > 200_000}
 
     before = programs()
+    assert before
     rc, err = cli(["--resume", out, "--total-steps", 1400] + NO_TB)
     assert rc == 0 and "resumed from env step 1000" in err, err
     assert programs() == before
@@ -546,9 +553,6 @@ def test_signal_checkpoints_and_resumes(cache_dir, tmp_path, sig, code, every, w
 
 # ---------------------------------------------------------------------------------------------- evaluation alongside
 
-ALONG = ["--set", "eval_alongside=true"]  # on a CPU it is off unless asked for
-
-
 def _rows(run_dir, stream):
     return [{k: v for k, v in r.items() if k not in TIME_COLUMNS} for r in read_jsonl(os.path.join(run_dir, f"{stream}.jsonl"))]
 
@@ -566,9 +570,11 @@ def test_alongside_run_equals_run_evaluating_between_chunks(straight, tmp_path):
     assert summary(out)["eval_return"] == summary(straight[0])["eval_return"]
 
 
-def test_alongside_evaluation_due_at_a_stop_runs_after_the_resume(cache_dir, tmp_path):
+@pytest.mark.parametrize("resumed", [[], ["--set", "eval_alongside=false"]], ids=["alongside", "between-chunks"])
+def test_alongside_evaluation_due_at_a_stop_runs_after_the_resume(cache_dir, tmp_path, resumed):
     """An evaluation due when --time-limit stops the run is not checkpointed half-done: the resumed
-    run makes it, from the checkpoint's policy; a stale row of it (logged, then the process died) goes."""
+    run makes it, from the checkpoint's policy, alongside or not; a stale row of it (logged, then
+    the process died) goes."""
     args = TINY + NO_TB + ALONG + ["--seeds", 2, "--total-steps", 1400, "--eval-every", 400]
     straight_out, stopped = str(tmp_path / "straight"), str(tmp_path / "stopped")
     rc, err = cli(args + ["--out", straight_out])
@@ -580,7 +586,7 @@ def test_alongside_evaluation_due_at_a_stop_runs_after_the_resume(cache_dir, tmp
     stale = {**read_jsonl(os.path.join(stopped, "eval.jsonl"))[0], "env_steps": 600, "return_mean": 12345.0}
     with open(os.path.join(stopped, "eval.jsonl"), "a") as f:
         f.write(json.dumps(stale) + "\n")
-    rc, err = cli(["--resume", stopped] + NO_TB)
+    rc, err = cli(["--resume", stopped] + NO_TB + resumed)
     assert rc == 0, err
     evals = _rows(stopped, "eval")
     assert [(r["seed"], r["env_steps"]) for r in evals] == [(s, e) for e in (200, 600, 1000, 1400) for s in (0, 1)]
