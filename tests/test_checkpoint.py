@@ -38,6 +38,7 @@ def hopper_signature():
     return _signature()
 
 
+@pytest.mark.slow  # a second process traces MJX hopper's init again (about 30 s on 2 CPU cores)
 def test_signature_is_the_same_in_another_process(hopper_signature):
     out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, check=True,
                          env={**__import__("os").environ, "JAX_PLATFORMS": "cpu"})
