@@ -106,6 +106,18 @@ class Sweep:
         """Evaluation episodes that have all ended: what rides along while no evaluation runs."""
         return self.stop_eval(self.start_eval(state.agent.policy_params, keys))
 
+    def lower_chunk(self, keys: jax.Array, alongside: bool = False):
+        """The chunk program (``run``, or ``run_alongside``) lowered from abstract shapes.
+
+        A fresh run and a resumed one lower the same program this way, so the
+        compilation cache serves both (lowered from restored arrays, committed
+        to their device, it would be another program).
+        """
+        state = self.abstract_state(keys)
+        if alongside:
+            return self.run_alongside.lower(state, self.abstract_episodes(keys))
+        return self.run.lower(state)
+
     def init_and_compile(self, keys: jax.Array, alongside: bool = False):
         """``(state, run_compiled, seconds)``: ``init(keys)`` and the chunk program, built side by side.
 
@@ -125,10 +137,7 @@ class Sweep:
         worker's compilation has finished: a thread cannot be stopped mid-compile.
         """
         t0 = time.perf_counter()
-        if alongside:
-            lowered = self.run_alongside.lower(self.abstract_state(keys), self.abstract_episodes(keys))
-        else:
-            lowered = self.run.lower(self.abstract_state(keys))
+        lowered = self.lower_chunk(keys, alongside)
         lower_s = time.perf_counter() - t0
 
         def compile_run():

@@ -231,7 +231,8 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     sched = Schedule.of(cfg)
     os.makedirs(out_dir, exist_ok=True)
     ckpt = Checkpointer(os.path.join(out_dir, "checkpoints"), keep=cfg.keep_checkpoints)
-    check_run_dir(out_dir, resume, ckpt.latest_step())
+    latest = ckpt.latest_step()  # read once: nothing is saved before the loop
+    check_run_dir(out_dir, resume, latest)
 
     def write_config():
         with open(os.path.join(out_dir, "config.yaml"), "w") as f:
@@ -262,18 +263,13 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     progress_meta = {"iterations": 0, "wall_time": 0.0, "next_eval": 0, "next_checkpoint": cfg.checkpoint_every}
     t0 = time.time()
     if resume:
-        step = ckpt.latest_step()
+        step = latest
         state, meta = ckpt.restore(sweep.abstract_state(keys))
         write_config()  # only now: a refused resume leaves the run's config as it was
         progress_meta.update(meta["progress"])
         console.print(f"resumed from env step {step} ({ckpt.directory}/{step}) in {time.time() - t0:.1f} s")
         t0 = time.time()
-        # Lowered from the abstract state, as a fresh run's is: from the restored arrays (committed to
-        # their device) the program would differ from the fresh run's, and miss its compilation cache.
-        if alongside:
-            run = sweep.run_alongside.lower(sweep.abstract_state(keys), sweep.abstract_episodes(keys)).compile()
-        else:
-            run = sweep.run.lower(sweep.abstract_state(keys)).compile()
+        run = sweep.lower_chunk(keys, alongside).compile()  # the fresh run's program: a cache hit
         compiled_text = f"in {time.time() - t0:.1f} s"
     else:
         state, run, seconds = sweep.init_and_compile(keys, alongside=alongside)
@@ -302,7 +298,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                   + ("; evaluation episodes step alongside training" if alongside else ""))
 
     wall_before = progress_meta["wall_time"] - (time.time() - started)
-    saved_at = {"env_steps": ckpt.latest_step() if resume else None}
+    saved_at = {"env_steps": latest if resume else None}
 
     def wall() -> float:
         return wall_before + (time.time() - started)
