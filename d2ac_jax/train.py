@@ -342,9 +342,9 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
 
     def start_evaluation():
         """Starts evaluating the current policy alongside the next chunks (the same episodes as evaluate())."""
-        env_steps = sched.env_steps(iterations)
+        env_steps, taken = sched.env_steps(iterations), wall()  # taken before start_eval's first-call compile
         riding["episodes"] = sweep.start_eval(state.agent.policy_params, eval_keys(env_steps))
-        riding["started"] = (env_steps, sched.updates(iterations), undelayed_returns(env_steps), wall())
+        riding["started"] = (env_steps, sched.updates(iterations), undelayed_returns(env_steps), taken)
 
     def collect_evaluation(wait: bool) -> tuple[int, str] | None:
         """Logs the riding evaluation once it has ended (``wait``: steps it alone to its end first).

@@ -421,8 +421,7 @@ def hopper_run():
 
 def test_hopper_shapes_and_finite(hopper_run):
     env, s0, acts, out, N, T = hopper_run
-    # (env.observation_size would run an eager MJX reset in brax: read shapes instead.)
-    assert env.action_size == 3
+    assert env.observation_size == 11 and env.action_size == 3  # hopper's: 5 positions, 6 velocities
     assert out["obs"].shape == (T, N, 11) and out["reward"].shape == (T, N)
     assert out["applied"].shape == (T, N, 3) and out["history"].shape == (T, N, 13 + 6, 3)
     for k in ("obs", "reward", "raw_obs", "applied"):
@@ -457,6 +456,24 @@ def test_hopper_delayed_obs_is_an_earlier_physics_obs(hopper_run):
                 continue
             ages = [t - s for s in range(t + 1) if np.array_equal(acts[s, k], a)]
             assert len(ages) == 1 and 1 <= ages[0] <= 6
+
+
+def test_observation_size_traces_the_inner_reset_once_abstractly():
+    """The size comes from an abstract trace of reset, not from running it (brax's own
+    ``observation_size`` runs an MJX reset op by op: seconds per call), and is kept."""
+    calls = []
+
+    class Recording(CounterEnv):
+        def reset(self, rng):
+            calls.append(isinstance(rng, jax.core.Tracer))
+            return super().reset(rng)
+
+    env = DelayedEnv(EpisodeWrapper(Recording(3), 10, 1), obs_delay="uniform", action_delay="constant:2")
+    assert env.observation_size == 1 + 3 and env.observation_size == 1 + 3
+    assert calls == [True]  # one call, on a tracer: nothing ran
+    s = env.reset(jax.random.PRNGKey(0))
+    assert s.obs.shape == (env.observation_size,)
+
 
 
 @pytest.mark.parametrize("kwargs,match", [

@@ -129,6 +129,7 @@ class DelayedEnv:
         if history_length is not None and (not isinstance(history_length, int) or history_length < 0):
             raise ValueError(f"history_length must be a non-negative integer, got {history_length!r}")
         self._history_length = history_length
+        self._observation_size: int | None = None
         self.max_obs_delay = self.obs_delay.max_delay if max_obs_delay is None else max_obs_delay
         self.max_action_delay = self.action_delay.max_delay if max_action_delay is None else max_action_delay
         if self.max_obs_delay < self.obs_delay.max_delay or self.max_action_delay < self.action_delay.max_delay:
@@ -148,7 +149,16 @@ class DelayedEnv:
 
     @property
     def observation_size(self) -> int:
-        return self.env.observation_size
+        """Length of one observation, from the inner env's reset traced abstractly (once).
+
+        brax's own ``observation_size`` runs the reset op by op, compiling every
+        op: about 13 s per call for MJX walker2d on a 2-core CPU, and the trainer
+        asks once per delay setting.
+        """
+        if self._observation_size is None:
+            reset_state = jax.eval_shape(self.env.reset, jax.random.PRNGKey(0))
+            self._observation_size = int(reset_state.obs.shape[-1])
+        return self._observation_size
 
     @property
     def action_size(self) -> int:
