@@ -84,6 +84,22 @@ def _restore_target(x: Any) -> jax.ShapeDtypeStruct:
     return s
 
 
+def _uncommitted(tree: Any, like: Any) -> Any:
+    """``tree``'s arrays uncommitted, as a compiled program returns them; as they are if ``like`` is sharded.
+
+    Restored arrays are committed to their device. A jitted function called with
+    them compiles a program of its own, beside the one for the uncommitted arrays
+    that a fresh run's init and chunks return: after every resume, evaluation
+    episodes started from the restored parameters compiled twice (once for the
+    restored ones, once for the first chunk's). A donated identity compiled from
+    the shapes alone returns uncommitted arrays.
+    """
+    if any(getattr(leaf, "sharding", None) is not None for leaf in jax.tree.leaves(like)):
+        return tree  # sharded runs: restored and returned arrays both carry the sweep's sharding
+    shapes = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), tree)
+    return jax.jit(lambda t: t, donate_argnums=0).lower(shapes).compile()(tree)
+
+
 def _file_checksums(step_dir: str) -> dict[str, list[int]]:
     """``relative path -> [size, crc32]`` of every file of the step's items."""
     out = {}
@@ -162,7 +178,11 @@ class Checkpointer:
                                   "it is corrupt or was not written by d2ac-jax") from None
 
     def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict]:
-        """Restores into the structure, shapes, dtypes and shardings of ``like``."""
+        """Restores into the structure, shapes, dtypes and shardings of ``like``.
+
+        Leaves without a sharding in ``like`` come back uncommitted on the default
+        device, as a fresh run's are, so jitted functions serve both with one program.
+        """
         step = self._resolve(step)
         self.verify(step)
         meta = self.metadata(step)
@@ -179,7 +199,7 @@ class Checkpointer:
         except Exception as e:  # orbax raises many types for damaged files
             raise CheckpointError(f"checkpoint {self.directory}/{step} could not be read: "
                                   f"{type(e).__name__}: {str(e).splitlines()[0][:200]}") from None
-        return _fill_empty(restored["state"], like), meta
+        return _uncommitted(_fill_empty(restored["state"], like), like), meta
 
     def _resolve(self, step: int | None) -> int:
         if step is None:

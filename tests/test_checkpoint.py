@@ -1,4 +1,5 @@
-"""Checkpoint signatures: stable across processes, different for different states.
+"""Checkpoint signatures: stable across processes, different for different states; restored
+arrays that jitted functions treat as a fresh run's.
 
 A resumed run is a new process: its state's signature must equal the one
 stored in the checkpoint. The MJX hopper state holds static NumPy wrappers
@@ -10,9 +11,11 @@ import subprocess
 import sys
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 import pytest
 
-from d2ac_jax.checkpoint import state_signature
+from d2ac_jax.checkpoint import Checkpointer, state_signature
 from d2ac_jax.config import TrainConfig
 from d2ac_jax.trainer import make_train
 
@@ -48,3 +51,25 @@ def test_signature_is_the_same_in_another_process(hopper_signature):
 @pytest.mark.parametrize("overrides", [dict(num_envs=8), dict(algo="sac"), dict(obs_delay="uniform")])
 def test_signature_changes_with_the_state(hopper_signature, overrides):
     assert _signature(**overrides) != hopper_signature
+
+
+def test_restored_arrays_share_the_fresh_runs_programs(tmp_path):
+    """A jitted function called with a restored state uses the program it compiled for a fresh one.
+
+    Restored arrays are committed to their device; arrays a jitted init returns are not, and jit
+    compiles each kind on its own (after a resume, evaluation episodes started from the restored
+    parameters compiled twice)."""
+    init = jax.jit(lambda: {"params": jnp.arange(6.0).reshape(2, 3), "step": jnp.int32(7),
+                            "empty": jnp.zeros((0, 4))})
+    fresh = init()
+    ckpt = Checkpointer(str(tmp_path / "checkpoints"))
+    ckpt.save(5, fresh, {"note": "x"})
+    restored, meta = ckpt.restore(jax.eval_shape(init))
+    assert meta["note"] == "x"
+    for a, b in zip(jax.tree.leaves(fresh), jax.tree.leaves(restored)):
+        assert a.shape == b.shape and a.dtype == b.dtype
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    scale = jax.jit(lambda t: jax.tree.map(lambda x: x * 2, t))
+    scale(fresh)
+    scale(restored)
+    assert scale._cache_size() == 1

@@ -268,8 +268,7 @@ def test_resume_compiles_nothing_new(cache_dir, tmp_path):
     assert rc == 0, err
     def programs():
         # The chunk programs (fresh, a resumed run's) are by far the largest entries here, over
-        # 500 kB; small ones (restore's ops, starting evaluation episodes from restored
-        # parameters, 50 kB) may be new.
+        # 500 kB; small ones (restore's own ops) may be new.
         return {f for f in os.listdir(cache_dir) if os.path.getsize(os.path.join(cache_dir, f)) > 200_000}
 
     before = programs()

@@ -475,7 +475,6 @@ def test_observation_size_traces_the_inner_reset_once_abstractly():
     assert s.obs.shape == (env.observation_size,)
 
 
-
 @pytest.mark.parametrize("kwargs,match", [
     (dict(name="hoper"), "unknown env"),
     (dict(name="counter", num_envs=0), "num_envs"),
