@@ -139,18 +139,35 @@ class Sweep:
         t0 = time.perf_counter()
         lowered = self.lower_chunk(keys, alongside)
         lower_s = time.perf_counter() - t0
-
-        def compile_run():
-            t0 = time.perf_counter()
-            return lowered.compile(), time.perf_counter() - t0
-
-        with concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="compile-run") as pool:
-            pending = pool.submit(compile_run)
+        pending = _compile_in_background(lowered, "compile-run")
+        try:
             t0 = time.perf_counter()
             state = jax.block_until_ready(self.init(keys))
             init_s = time.perf_counter() - t0
-            compiled, compile_s = pending.result()
+        finally:
+            compiled, compile_s = pending.result()  # an error in init waits for it, as documented
         return state, compiled, {"init": init_s, "compile": lower_s + compile_s}
+
+    def compile_finish_eval(self, keys: jax.Array) -> concurrent.futures.Future:
+        """A future of ``(finish_eval compiled for keys' episodes, seconds)``, compiling in a worker thread.
+
+        Lowered here (this thread's JAX settings, as :meth:`init_and_compile`), so
+        that the final evaluation, or a save's, need not wait for its compile.
+        """
+        return _compile_in_background(self.finish_eval.lower(self.abstract_episodes(keys)), "compile-finish")
+
+
+def _compile_in_background(lowered, thread_name: str) -> concurrent.futures.Future:
+    """A future of ``(lowered.compile(), seconds)``; XLA releases the GIL while it compiles."""
+
+    def compile_timed():
+        t0 = time.perf_counter()
+        return lowered.compile(), time.perf_counter() - t0
+
+    pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix=thread_name)
+    pending = pool.submit(compile_timed)
+    pool.shutdown(wait=False)  # the thread ends with the compile; the future keeps the program
+    return pending
 
 
 def _run_sharding(num_runs: int, devices=None) -> NamedSharding | None:

@@ -10,7 +10,6 @@ input, 130/143 stopped by SIGINT/SIGTERM after saving a checkpoint.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures
 import dataclasses
 import datetime
 import json
@@ -279,11 +278,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         compiled_text = f"in {seconds['compile']:.1f} s, alongside the initialisation ({time.time() - t0:.1f} s for both)"
     # The program that steps a running evaluation alone to its end (the final one's, a save's)
     # compiles in the background while the first chunks train, not when it is first needed.
-    finish_eval = None
-    if alongside:
-        pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="compile-finish")
-        finish_eval = pool.submit(sweep.finish_eval.lower(sweep.abstract_episodes(keys)).compile)
-        pool.shutdown(wait=False)  # its thread ends with the compile; the future keeps the program
+    finish_eval = sweep.compile_finish_eval(keys) if alongside else None
     iterations = progress_meta["iterations"]
     log = RunLog(out_dir, cfg.num_seeds, tensorboard=tensorboard,
                  purge_step=sched.env_steps(iterations) + 1 if resume else None,
@@ -362,7 +357,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         if riding["started"] is None:
             return None
         if wait:
-            riding["episodes"] = finish_eval.result()(riding["episodes"])
+            riding["episodes"] = finish_eval.result()[0](riding["episodes"])
         elif np.any(jax.device_get(sweep.eval_running(riding["episodes"]))):
             return None
         returns = np.asarray(jax.device_get(riding["episodes"].returns))
