@@ -3,7 +3,9 @@
 A checkpoint holds the whole ``TrainState`` of every seed (parameters,
 targets, optimiser states, temperature, PRNG keys, env and delay-queue state,
 counters and, by default, the replay buffer) plus JSON metadata: the config,
-the env-step counter and a structural signature of the state. orbax writes
+the env-step counter and a structural signature of the state. A run that
+evaluates alongside training also saves the evaluation episodes riding at
+the time (``riders``), so that a save need not wait for them to end. orbax writes
 each step into a temporary directory and renames it when complete, so a crash
 mid-write leaves the previous checkpoint intact; only the last ``keep`` are
 kept. Next to each step, ``d2ac_checksums.json`` records the size and CRC-32
@@ -28,7 +30,7 @@ __all__ = ["CheckpointError", "Checkpointer", "state_signature"]
 # 3: the env state keeps each run's history_used (DelayQueues), and BPQL's pmf is one-hot at its d
 FORMAT_VERSION = 3
 CHECKSUM_FILE = "d2ac_checksums.json"
-_ITEMS = ("state", "meta")
+_ITEMS = ("state", "meta", "riders")
 
 
 class CheckpointError(RuntimeError):
@@ -129,10 +131,14 @@ class Checkpointer:
     def latest_step(self) -> int | None:
         return self._manager.latest_step()
 
-    def save(self, step: int, state: Any, metadata: dict) -> None:
+    def save(self, step: int, state: Any, metadata: dict, riders: Any = None) -> None:
+        """Saves ``state`` (and the evaluation episodes ``riders``, if given) with ``metadata`` at ``step``."""
         meta = {**metadata, "format_version": FORMAT_VERSION, "signature": state_signature(state), "step": step}
-        self._manager.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(_drop_empty(state)),
-                                                         meta=ocp.args.JsonSave(meta)), force=True)
+        items = {"state": ocp.args.StandardSave(_drop_empty(state))}
+        if riders is not None:
+            meta["riders_signature"] = state_signature(riders)
+            items["riders"] = ocp.args.StandardSave(_drop_empty(riders))
+        self._manager.save(step, args=ocp.args.Composite(**items, meta=ocp.args.JsonSave(meta)), force=True)
         self._manager.wait_until_finished()
         if jax.process_count() == 1:  # with several hosts, each writes its own files: no one sees them all
             step_dir = os.path.join(self.directory, str(step))
@@ -192,14 +198,31 @@ class Checkpointer:
         if meta.get("signature") != state_signature(like):
             raise CheckpointError(f"checkpoint {self.directory}/{step} does not match this run's state "
                                   "(different env, algorithm, delays, sizes or seed count?)")
+        return self._restore_item(step, "state", like), meta
+
+    def restore_riders(self, like: Any, step: int | None = None) -> Any | None:
+        """The evaluation episodes saved with the state, in the structure of ``like``; None if none were.
+
+        ``like`` must have the saved riders' shapes (their slot and episode
+        counts are the caller's to record in the metadata).
+        """
+        step = self._resolve(step)
+        meta = self.metadata(step)
+        if "riders_signature" not in meta:
+            return None
+        if meta["riders_signature"] != state_signature(like):
+            raise CheckpointError(f"checkpoint {self.directory}/{step}: its evaluation episodes do not match "
+                                  "this run's (different evaluation episodes or slots?)")
+        return self._restore_item(step, "riders", like)
+
+    def _restore_item(self, step: int, item: str, like: Any) -> Any:
         abstract = _drop_empty(jax.tree.map(_restore_target, like))
         try:
-            restored = self._manager.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract),
-                                                                           meta=ocp.args.JsonRestore()))
+            restored = self._manager.restore(step, args=ocp.args.Composite(**{item: ocp.args.StandardRestore(abstract)}))
         except Exception as e:  # orbax raises many types for damaged files
             raise CheckpointError(f"checkpoint {self.directory}/{step} could not be read: "
                                   f"{type(e).__name__}: {str(e).splitlines()[0][:200]}") from None
-        return _uncommitted(_fill_empty(restored["state"], like), like), meta
+        return _uncommitted(_fill_empty(restored[item], like), like)
 
     def _resolve(self, step: int | None) -> int:
         if step is None:

@@ -170,6 +170,10 @@ class TrainConfig(LearnerConfig):
     # Evaluation episodes step with the training envs, in their physics call (evaluation.py):
     # True, False, or None = on unless the device is a CPU (where every env costs its share).
     eval_alongside: bool | None = None
+    # How many evaluations may ride along at once; None: as many as can overlap (the longest
+    # episode over the interval between evaluations, in chunks), at most 16. When all are busy,
+    # the oldest is stepped alone to its end before the next starts.
+    eval_slots: int | None = None
     checkpoint_every: int = 500_000
     keep_checkpoints: int = 3
     log_every: int = 10_000
@@ -201,6 +205,8 @@ class TrainConfig(LearnerConfig):
                   "buffer_size", "batch_size", "num_seeds", "eval_every", "eval_episodes", "checkpoint_every",
                   "keep_checkpoints", "log_every")
         _non_negative(self, "warmup_steps", "seed")
+        if self.eval_slots is not None and self.eval_slots < 1:
+            raise ConfigError(f"eval_slots: must be at least 1 (or null for automatic), got {self.eval_slots}")
         rows = self.buffer_rows
         if rows < 1:
             raise ConfigError(f"buffer_size: {self.buffer_size} transitions hold less than one row of "

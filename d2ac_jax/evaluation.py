@@ -16,7 +16,10 @@ The same episodes can instead ride along with training
 per agent step (whoever stepped the env: the trainer does it in the same
 batched physics call as its training envs, see ``TrainingEnv.step_with``)
 and ``finish`` (the while loop above, from wherever the episodes are). Given
-the same parameters and key, both give the same returns. On a GPU a vector
+the same parameters and key, both give the same returns. Several evaluations
+can ride at once: stacked (``stack``, ``put``), their leaves get a leading
+slot axis ``[S, E, ...]``, each slot with the policy parameters it started
+with, and every method works per slot (``running`` returns ``[S]``). On a GPU a vector
 env step costs about the same for a few more envs, so the episodes cost
 almost nothing there; on a CPU every env costs its share, so evaluating
 between chunks is cheaper.
@@ -25,6 +28,7 @@ between chunks is cheaper.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Callable
 
 import jax
@@ -32,18 +36,43 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-__all__ = ["EvalEpisodes", "Evaluator", "make_evaluator", "make_evaluate", "mean_and_sem"]
+__all__ = ["EvalEpisodes", "Evaluator", "make_evaluator", "make_evaluate", "mean_and_sem", "merge_slots",
+           "split_slots"]
 
 
 @struct.dataclass
 class EvalEpisodes:
-    """Evaluation episodes in progress (one run; E = episodes)."""
+    """Evaluation episodes in progress (one run; E = episodes; stacked: a leading [S] on every leaf)."""
 
     env: Any  # DelayedState, leaves [E, ...]: no auto-reset, an ended episode stays ended
     params: Any  # the policy parameters being evaluated
     returns: jax.Array  # [E] agent reward summed over the steps taken
     alive: jax.Array  # [E] 1.0 while the episode runs
     t: jax.Array  # [] int32 agent steps taken
+
+    @property
+    def slot_shape(self) -> tuple[int, ...]:
+        """``()`` for one evaluation, ``(S,)`` for a stack of S."""
+        return self.t.shape
+
+
+def _per_slot(fn: Callable, ev: EvalEpisodes) -> Callable:
+    """``fn`` of one evaluation, vmapped over ``ev``'s slot axis if it has one."""
+    for _ in ev.slot_shape:
+        fn = jax.vmap(fn)
+    return fn
+
+
+def merge_slots(tree: Any, slot_shape: tuple[int, ...]) -> Any:
+    """Leaves ``[*slot_shape, E, ...]`` -> ``[prod(slot_shape) * E, ...]``: all slots' envs in one batch."""
+    k = len(slot_shape) + 1  # explicit sizes, not -1: zero-size leaves (no action history) must reshape too
+    return jax.tree.map(lambda x: x.reshape((math.prod(x.shape[:k]),) + x.shape[k:]), tree)
+
+
+def split_slots(tree: Any, slot_shape: tuple[int, ...]) -> Any:
+    """The inverse of :func:`merge_slots`."""
+    slots = math.prod(slot_shape)
+    return jax.tree.map(lambda x: x.reshape(slot_shape + (x.shape[0] // slots,) + x.shape[1:]), tree)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,27 +100,50 @@ class Evaluator:
         """``ev`` with every episode ended: an idle placeholder that records nothing."""
         return ev.replace(alive=jnp.zeros_like(ev.alive))
 
+    @staticmethod
+    def stack(ev: EvalEpisodes, slots: int) -> EvalEpisodes:
+        """``slots`` copies of the one evaluation ``ev``, stacked: leaves ``[slots, E, ...]``."""
+        return jax.tree.map(lambda x: jnp.broadcast_to(x, (slots,) + x.shape), ev)
+
+    @staticmethod
+    def put(stacked: EvalEpisodes, ev: EvalEpisodes, slot: jax.Array | int) -> EvalEpisodes:
+        """``stacked`` with slot ``slot`` replaced by the one evaluation ``ev``."""
+        return jax.tree.map(lambda s, x: s.at[slot].set(x), stacked, ev)
+
     def action(self, ev: EvalEpisodes) -> jax.Array:
-        """[E, act_dim] the deterministic policy's actions for the episodes' current observations."""
-        return self.act(ev.params, ev.env.obs, history=ev.env.info["action_history"])
+        """[*slots, E, act_dim] the deterministic policy's actions for the episodes' current observations."""
+        return _per_slot(lambda e: self.act(e.params, e.env.obs, history=e.env.info["action_history"]), ev)(ev)
 
     def record(self, ev: EvalEpisodes, stepped) -> EvalEpisodes:
-        """``ev`` after one agent step that produced the env states ``stepped``."""
-        alive = ev.alive * (ev.t < self.horizon)
-        return ev.replace(env=stepped, returns=ev.returns + alive * stepped.reward,
-                          alive=alive * (1.0 - stepped.done), t=ev.t + 1)
+        """``ev`` after one agent step that produced the env states ``stepped`` (leaves ``[*slots, E, ...]``)."""
+
+        def one(e, s):
+            alive = e.alive * (e.t < self.horizon)
+            return e.replace(env=s, returns=e.returns + alive * s.reward, alive=alive * (1.0 - s.done), t=e.t + 1)
+
+        return _per_slot(one, ev)(ev, stepped)
 
     def running(self, ev: EvalEpisodes) -> jax.Array:
-        """[] bool: some episode has not ended yet."""
-        return (ev.t < self.horizon) & jnp.any(ev.alive > 0)
+        """[*slots] bool: some episode of the evaluation has not ended yet."""
+        return _per_slot(lambda e: (e.t < self.horizon) & jnp.any(e.alive > 0), ev)(ev)
 
-    def finish(self, ev: EvalEpisodes) -> EvalEpisodes:
-        """Steps the episodes alone until every one has ended."""
+    def finish(self, ev: EvalEpisodes, which: jax.Array | None = None) -> EvalEpisodes:
+        """Steps the episodes alone until every one has ended.
+
+        ``which`` ([S] bool, stacked ``ev`` only): step every slot until those
+        marked have ended; the others advance as far and go on riding later.
+        """
 
         def step(ev):
-            return self.record(ev, jax.vmap(self.env.step)(ev.env, self.action(ev)))
+            stepped = jax.vmap(self.env.step)(merge_slots(ev.env, ev.slot_shape),
+                                              self.action(ev).reshape((-1, self.env.action_size)))
+            return self.record(ev, split_slots(stepped, ev.slot_shape))
 
-        return jax.lax.while_loop(self.running, step, ev)
+        def pending(ev):
+            running = self.running(ev)
+            return jnp.any(running if which is None else running & which)
+
+        return jax.lax.while_loop(pending, step, ev)
 
 
 def make_evaluator(env, act: Callable, delay_table, episode_length: int, episodes: int,

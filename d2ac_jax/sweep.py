@@ -59,18 +59,22 @@ class Sweep:
     trainer: Trainer
     num_seeds: int
     chunk_iterations: int
+    eval_slots: int  # S: evaluations that can ride along at once
     sharding: NamedSharding | None
     init: callable  # keys [R, 2] -> TrainState (leaves [R, ...])
     run: callable  # TrainState -> (TrainState, metrics [R]), donates its input
     evaluate: callable  # (policy_params [R], keys [R, 2]) -> returns [R, episodes]
     evaluate_undelayed: callable | None
     finite: callable  # TrainState -> [R] bool
-    # Evaluation alongside training (EvalEpisodes leaves [R, ...]; see evaluation.py):
-    run_alongside: callable  # (TrainState, episodes) -> (TrainState, episodes, metrics [R]), donates both
+    # Evaluation alongside training (see evaluation.py): "episodes" are one evaluation, EvalEpisodes
+    # leaves [R, E, ...]; "riders" are S of them stacked, [R, S, E, ...]. Both ride in run_alongside.
+    run_alongside: callable  # (TrainState, riders) -> (TrainState, riders, metrics [R]), donates both
     start_eval: callable  # (policy_params [R], keys [R, 2]) -> episodes
-    finish_eval: callable  # episodes -> episodes, stepped alone until every one has ended
+    idle_riders: callable  # (policy_params [R], keys [R, 2]) -> riders, all ended: what rides while none runs
+    put_eval: callable  # (riders, episodes, slot []) -> riders with slot `slot` replaced; donates riders
+    finish_eval: callable  # (riders, which [S] bool | None) -> riders stepped alone until those in `which` have ended
     stop_eval: callable  # episodes -> episodes, all ended (idle: they ride along recording nothing)
-    eval_running: callable  # episodes -> [R] bool
+    eval_running: callable  # riders -> [R, S] bool (episodes -> [R])
 
     @property
     def num_runs(self) -> int:
@@ -93,18 +97,27 @@ class Sweep:
         """Shapes, dtypes and shardings of the state ``init(keys)`` would build."""
         return self._sharded(jax.eval_shape(self.init, keys))
 
-    def abstract_episodes(self, keys: jax.Array):
-        """Shapes, dtypes and shardings of the evaluation episodes ``start_eval`` builds for ``keys``' runs."""
-        return self._sharded(jax.eval_shape(self.start_eval, self.abstract_state(keys).agent.policy_params, keys))
+    def abstract_riders(self, keys: jax.Array, slots: int | None = None, episodes: int | None = None):
+        """Shapes, dtypes and shardings of ``idle_riders`` for ``keys``' runs.
+
+        ``slots`` and ``episodes`` default to this sweep's; others give the
+        riders a run saved before ``eval_every`` or ``eval_episodes`` changed.
+        """
+        evaluator = self.trainer.evaluator
+        if episodes is not None:
+            evaluator = dataclasses.replace(evaluator, episodes=episodes)
+        delay_index = jnp.asarray(self.delay_index, jnp.int32)
+
+        def riders(params, keys):
+            one = jax.vmap(evaluator.start)(params, keys, delay_index)
+            return jax.vmap(lambda e: evaluator.stack(e, slots or self.eval_slots))(one)
+
+        return self._sharded(jax.eval_shape(riders, self.abstract_state(keys).agent.policy_params, keys))
 
     def _sharded(self, shapes):
         if self.sharding is None:
             return shapes
         return jax.tree.map(lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=self.sharding), shapes)
-
-    def idle_episodes(self, state, keys: jax.Array):
-        """Evaluation episodes that have all ended: what rides along while no evaluation runs."""
-        return self.stop_eval(self.start_eval(state.agent.policy_params, keys))
 
     def lower_chunk(self, keys: jax.Array, alongside: bool = False):
         """The chunk program (``run``, or ``run_alongside``) lowered from abstract shapes.
@@ -115,7 +128,7 @@ class Sweep:
         """
         state = self.abstract_state(keys)
         if alongside:
-            return self.run_alongside.lower(state, self.abstract_episodes(keys))
+            return self.run_alongside.lower(state, self.abstract_riders(keys))
         return self.run.lower(state)
 
     def init_and_compile(self, keys: jax.Array, alongside: bool = False):
@@ -149,12 +162,13 @@ class Sweep:
         return state, compiled, {"init": init_s, "compile": lower_s + compile_s}
 
     def compile_finish_eval(self, keys: jax.Array) -> concurrent.futures.Future:
-        """A future of ``(finish_eval compiled for keys' episodes, seconds)``, compiling in a worker thread.
+        """A future of ``(finish_eval compiled for keys' riders and a [S] mask, seconds)``, compiling in a worker thread.
 
         Lowered here (this thread's JAX settings, as :meth:`init_and_compile`), so
         that the final evaluation, or a save's, need not wait for its compile.
         """
-        return _compile_in_background(self.finish_eval.lower(self.abstract_episodes(keys)), "compile-finish")
+        which = jax.ShapeDtypeStruct((self.eval_slots,), jnp.bool_)
+        return _compile_in_background(self.finish_eval.lower(self.abstract_riders(keys), which), "compile-finish")
 
 
 def _compile_in_background(lowered, thread_name: str) -> concurrent.futures.Future:
@@ -183,13 +197,17 @@ def _run_sharding(num_runs: int, devices=None) -> NamedSharding | None:
     return NamedSharding(mesh, PartitionSpec("run"))
 
 
-def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int, devices=None) -> Sweep:
+def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int, devices=None, eval_slots: int = 1) -> Sweep:
     """jit + vmap of init, ``run(·, chunk_iterations)``, evaluation and the finiteness check.
+
+    ``eval_slots``: how many evaluations ``Sweep.idle_riders`` holds, to ride along at once.
 
     Runs (every delay setting of ``trainer.delay_table`` x ``num_seeds``) are
     sharded over ``gcd(runs, len(devices))`` of ``devices`` (default: all),
     with a warning when that leaves devices idle.
     """
+    if eval_slots < 1:
+        raise ValueError(f"eval_slots must be at least 1, got {eval_slots}")
     num_runs = len(trainer.delay_table) * num_seeds
     sharding = _run_sharding(num_runs, devices)
     shard = {} if sharding is None else {"out_shardings": sharding}
@@ -227,9 +245,19 @@ def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int, devices=
     finite = jax.jit(lambda s: all_finite(s.agent))
     episodes = trainer.evaluator
     start_eval = jax.jit(lambda params, keys: jax.vmap(episodes.start)(params, keys, delay_index), **shard)
-    return Sweep(trainer=trainer, num_seeds=num_seeds, chunk_iterations=chunk_iterations, sharding=sharding,
-                 init=init, run=run, evaluate=evaluator(True), evaluate_undelayed=undelayed, finite=finite,
-                 run_alongside=run_alongside, start_eval=start_eval,
-                 finish_eval=jax.jit(jax.vmap(episodes.finish), donate_argnums=0, **shard),
+    idle_riders = jax.jit(lambda params, keys: jax.vmap(
+        lambda p, k, d: episodes.stack(episodes.stopped(episodes.start(p, k, d)), eval_slots))(params, keys, delay_index),
+        **shard)
+    put_eval = jax.jit(lambda riders, ep, slot: jax.vmap(episodes.put, in_axes=(0, 0, None))(riders, ep, slot),
+                       donate_argnums=0, **shard)
+
+    def finish_riders(riders, which=None):
+        return jax.vmap(lambda r: episodes.finish(r, which))(riders)
+
+    return Sweep(trainer=trainer, num_seeds=num_seeds, chunk_iterations=chunk_iterations, eval_slots=eval_slots,
+                 sharding=sharding, init=init, run=run, evaluate=evaluator(True), evaluate_undelayed=undelayed,
+                 finite=finite, run_alongside=run_alongside, start_eval=start_eval, idle_riders=idle_riders,
+                 put_eval=put_eval,
+                 finish_eval=jax.jit(finish_riders, donate_argnums=0, **shard),
                  stop_eval=jax.jit(jax.vmap(episodes.stopped), donate_argnums=0, **shard),
                  eval_running=jax.jit(jax.vmap(episodes.running)))

@@ -22,8 +22,9 @@ import time
 EXIT_OK, EXIT_NAN, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 # Keys that may change when resuming: they do not change the state's shapes or the update.
-RESUMABLE_KEYS = ("total_steps", "eval_every", "eval_episodes", "eval_undelayed", "eval_alongside",
+RESUMABLE_KEYS = ("total_steps", "eval_every", "eval_episodes", "eval_undelayed", "eval_alongside", "eval_slots",
                   "checkpoint_every", "keep_checkpoints", "log_every")
+MAX_AUTO_EVAL_SLOTS = 16
 REPO_CONFIGS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
 
 
@@ -145,6 +146,19 @@ class Schedule:
     def updates(self, iterations: int) -> int:
         return iterations * self.updates_per_step
 
+    def eval_slots(self, cfg, horizon: int) -> int:
+        """Evaluations riding at once so that none waits: ``cfg.eval_slots``, or derived.
+
+        An evaluation starts at the end of a chunk, at most every
+        ``ceil(eval_every / chunk env steps)`` chunks, and lasts at most
+        ``ceil(horizon / chunk_iterations)`` chunks (``horizon``: agent steps).
+        """
+        if cfg.eval_slots is not None:
+            return cfg.eval_slots
+        spacing = math.ceil(cfg.eval_every / (self.chunk_iterations * self.num_envs))
+        lasts = math.ceil(horizon / self.chunk_iterations)
+        return max(1, min(MAX_AUTO_EVAL_SLOTS, math.ceil(lasts / spacing)))
+
 
 class _StopFlag:
     """First SIGINT/SIGTERM: stop at the end of the chunk; a second SIGINT: stop now."""
@@ -241,7 +255,8 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     if not resume:
         write_config()
     trainer = make_train(cfg)
-    sweep = make_sweep(trainer, cfg.num_seeds, sched.chunk_iterations)
+    slots = sched.eval_slots(cfg, trainer.evaluator.horizon)
+    sweep = make_sweep(trainer, cfg.num_seeds, sched.chunk_iterations, eval_slots=slots)
     keys = sweep.run_keys(cfg.seed)
     runs = sweep.num_runs
     device = jax.devices()[0]
@@ -252,8 +267,9 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                   f"{cfg.action_delay}; {runs_text} x {cfg.num_envs} envs on {sweep.devices} "
                   f"{device.platform} device(s) ({device.device_kind}), jax {jax.__version__}")
 
-    # Evaluation episodes ride along in the chunk program (evaluation.py); they are not
-    # checkpointed: every save waits for a running evaluation, and starts none.
+    # Evaluation episodes ride along in the chunk program (evaluation.py), up to `slots`
+    # evaluations at once. A periodic checkpoint keeps those riding; a final one (or a stop's)
+    # waits for them to end, so that a process logs every evaluation it starts.
     alongside = cfg.eval_alongside if cfg.eval_alongside is not None else device.platform != "cpu"
     eval_seed_keys = sweep.run_keys(cfg.seed + 1_000_003)
 
@@ -262,9 +278,14 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
 
     progress_meta = {"iterations": 0, "wall_time": 0.0, "next_eval": 0, "next_checkpoint": cfg.checkpoint_every}
     t0 = time.time()
+    saved_riding = None
     if resume:
         step = latest
         state, meta = ckpt.restore(sweep.abstract_state(keys))
+        saved_riding = meta.get("riding")  # the evaluations riding at the save, with their episodes
+        if saved_riding:
+            saved_riders = ckpt.restore_riders(sweep.abstract_riders(keys, saved_riding["slots"],
+                                                                     saved_riding["episodes"]))
         write_config()  # only now: a refused resume leaves the run's config as it was
         progress_meta.update(meta["progress"])
         console.print(f"resumed from env step {step} ({ckpt.directory}/{step}) in {time.time() - t0:.1f} s")
@@ -290,15 +311,18 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
 
     if resume:
         # An evaluation due at the checkpoint (a run alongside saves before it starts one) is made
-        # below, so its rows, if a later chunk had logged them before the process ended, go too.
-        due_at = sched.env_steps(iterations) if eval_due() else None
-        log.truncate_after(sched.env_steps(iterations), eval_from=due_at)
+        # below, and those riding at the save are resumed, so their rows, if a later chunk had
+        # logged them before the process ended, go too.
+        redone = [e["env_steps"] for e in (saved_riding or {}).get("evaluations", []) if e is not None]
+        redone += [sched.env_steps(iterations)] if eval_due() else []
+        log.truncate_after(sched.env_steps(iterations), eval_from=min(redone, default=None))
         last_eval.update(_last_eval(out_dir))
 
     console.print(f"compiled a chunk of {sched.chunk_iterations} iterations "
                   f"({sched.chunk_iterations * cfg.num_envs} env steps, "
                   f"{sched.updates(sched.chunk_iterations)} updates per seed) {compiled_text}"
-                  + ("; evaluation episodes step alongside training" if alongside else ""))
+                  + (f"; evaluation episodes step alongside training, up to {slots} evaluation"
+                     f"{'s' if slots > 1 else ''} at once" if alongside else ""))
 
     wall_before = progress_meta["wall_time"] - (time.time() - started)
     saved_at = {"env_steps": latest if resume else None}
@@ -306,15 +330,21 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
     def wall() -> float:
         return wall_before + (time.time() - started)
 
-    def save(reason: str):
-        report(collect_evaluation(wait=True))  # so that no evaluation is lost with the process
+    def save(reason: str, wait: bool = True):
+        """Checkpoints the run; ``wait``: ends the riding evaluations and logs them first."""
+        if wait:
+            report(collect_evaluations(wait=True))
         env_steps = sched.env_steps(iterations)
-        if saved_at["env_steps"] == env_steps:  # this state is already saved (e.g. periodic, then a signal)
+        # Already saved (e.g. periodic, then a signal; orbax keeps a step's first save). Evaluations
+        # riding at that save and logged since are made again by a resume from it.
+        if saved_at["env_steps"] == env_steps:
             return
         saved_at["env_steps"] = env_steps
         meta = {"config": cfg.to_dict(), "progress": {**progress_meta, "iterations": iterations,
                                                       "wall_time": wall()}}
-        ckpt.save(env_steps, state, meta)
+        if any(riding):
+            meta["riding"] = {"slots": slots, "episodes": cfg.eval_episodes, "evaluations": riding}
+        ckpt.save(env_steps, state, meta, riders=riders["episodes"] if any(riding) else None)
         console.print(f"checkpoint ({reason}) at env step {env_steps}: {ckpt.directory}/{env_steps}")
 
     def undelayed_returns(env_steps: int):
@@ -339,31 +369,54 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         returns = np.asarray(jax.device_get(sweep.evaluate(state.agent.policy_params, eval_keys(env_steps))))
         return log_eval(env_steps, sched.updates(iterations), returns, undelayed_returns(env_steps))
 
-    # alongside: the episodes that ride in every chunk (ended ones between evaluations), and
-    # (env steps, updates, undelayed returns) of the evaluation running in them, if one is.
-    riding = {"episodes": None, "started": None}
+    # alongside: the [R, S, E] episodes that ride in every chunk, and per slot the evaluation
+    # running in it, {env_steps, updates, undelayed, wall_time} (JSON, for checkpoints), or None.
+    riders = {"episodes": None}
+    riding: list[dict | None] = [None] * slots
 
     def start_evaluation():
         """Starts evaluating the current policy alongside the next chunks (the same episodes as evaluate())."""
         env_steps, taken = sched.env_steps(iterations), wall()  # taken before start_eval's first-call compile
-        riding["episodes"] = sweep.start_eval(state.agent.policy_params, eval_keys(env_steps))
-        riding["started"] = (env_steps, sched.updates(iterations), undelayed_returns(env_steps), taken)
+        if all(riding):  # every slot busy: the oldest is stepped alone to its end
+            oldest = min(range(slots), key=lambda i: riding[i]["env_steps"])
+            report(collect_evaluations(wait=True, which=[oldest]))
+        slot = riding.index(None)
+        riders["episodes"] = sweep.put_eval(riders["episodes"],
+                                            sweep.start_eval(state.agent.policy_params, eval_keys(env_steps)), slot)
+        undelayed = undelayed_returns(env_steps)
+        riding[slot] = {"env_steps": env_steps, "updates": sched.updates(iterations), "wall_time": taken,
+                        "undelayed": None if undelayed is None else undelayed.tolist()}
 
-    def collect_evaluation(wait: bool) -> tuple[int, str] | None:
-        """Logs the riding evaluation once it has ended (``wait``: steps it alone to its end first).
+    def collect_evaluations(wait: bool, which: list[int] | None = None) -> list[tuple[int, str]]:
+        """Logs, oldest first, the riding evaluations that have ended; stops at the first still running.
 
-        Returns (the env steps it is of, its summary text), or None while none has ended.
+        ``wait``: steps the slots ``which`` (default: all busy ones) alone to their ends first.
+        Returns (the env steps it is of, its summary text) per evaluation logged.
         """
-        if riding["started"] is None:
-            return None
+        busy = sorted((r["env_steps"], i) for i, r in enumerate(riding) if r is not None)
+        if not busy:
+            return []
         if wait:
-            riding["episodes"] = finish_eval.result()[0](riding["episodes"])
-        elif np.any(jax.device_get(sweep.eval_running(riding["episodes"]))):
-            return None
-        returns = np.asarray(jax.device_get(riding["episodes"].returns))
-        env_steps, updates, undelayed, wall_time = riding["started"]
-        riding["started"] = None
-        return env_steps, log_eval(env_steps, updates, returns, undelayed, wall_time)
+            mask = np.zeros(slots, bool)
+            mask[[i for _, i in busy] if which is None else which] = True
+            finish = finish_eval.result()[0] if finish_eval is not None else sweep.finish_eval
+            riders["episodes"] = finish(riders["episodes"], mask)
+        running = np.asarray(jax.device_get(sweep.eval_running(riders["episodes"]))).any(axis=0)  # [S]
+        logged, returns = [], None
+        for _, i in busy:
+            if running[i]:
+                break
+            if returns is None:
+                returns = np.asarray(jax.device_get(riders["episodes"].returns))  # [R, S, E]
+            logged.append(log_riding(riding[i], returns[:, i]))
+            riding[i] = None
+        return logged
+
+    def log_riding(evaluation: dict, returns: np.ndarray) -> tuple[int, str]:
+        """Logs an evaluation that rode along, ``returns`` [R, E]; (its env steps, its summary text)."""
+        undelayed = None if evaluation["undelayed"] is None else np.asarray(evaluation["undelayed"])
+        return evaluation["env_steps"], log_eval(evaluation["env_steps"], evaluation["updates"], returns,
+                                                 undelayed, evaluation["wall_time"])
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -377,25 +430,37 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                             completed=sched.env_steps(iterations), rates="", eval="-")
         shown = {"rates": ""}
 
-        def report(evaluation: tuple[int, str] | None):
-            """Prints an evaluation's line where no progress bar shows it."""
-            if evaluation is not None and not console.is_terminal:
-                console.print(f"env step {evaluation[0]:,}: eval return {evaluation[1]} over seeds; {shown['rates']}")
+        def report(evaluations: list[tuple[int, str]]):
+            """Prints the evaluations' lines where no progress bar shows them."""
+            for env_steps, text in evaluations if not console.is_terminal else ():
+                console.print(f"env step {env_steps:,}: eval return {text} over seeds; {shown['rates']}")
 
+        # The evaluations riding at the save go on riding; if this process's riders differ in shape
+        # (eval_every, eval_episodes or eval_slots changed), or none ride, they are stepped alone
+        # to their ends now.
+        adopt = bool(saved_riding) and alongside and (saved_riding["slots"], saved_riding["episodes"]) == (
+            slots, cfg.eval_episodes)
+        if adopt:
+            riders["episodes"], riding[:] = saved_riders, saved_riding["evaluations"]
+        elif alongside:
+            riders["episodes"] = sweep.idle_riders(state.agent.policy_params, eval_seed_keys)
+        if saved_riding and not adopt:
+            returns = np.asarray(jax.device_get(sweep.finish_eval(saved_riders).returns))  # [R, S', E']
+            saved = saved_riding["evaluations"]
+            report([log_riding(saved[i], returns[:, i])
+                    for _, i in sorted((e["env_steps"], i) for i, e in enumerate(saved) if e is not None)])
         # The first evaluation; resumed: the one due at the checkpoint, if any.
         if iterations == 0 and not resume or eval_due():
             if alongside:
                 start_evaluation()
             else:
-                report((sched.env_steps(iterations), evaluate()))
+                report([(sched.env_steps(iterations), evaluate())])
             progress_meta["next_eval"] = sched.env_steps(iterations)
-        if alongside and riding["started"] is None:
-            riding["episodes"] = sweep.idle_episodes(state, eval_seed_keys)
         chunk_seconds = 0.0
         while iterations < sched.total_iterations:
             t0 = time.time()
             if alongside:
-                new_state, riding["episodes"], metrics = run(state, riding["episodes"])  # donates both
+                new_state, riders["episodes"], metrics = run(state, riders["episodes"])  # donates both
             else:
                 new_state, metrics = run(state)
             metrics = jax.device_get(metrics)
@@ -425,13 +490,12 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                        "updates_per_s": np.full(runs, rate_upd / runs)})
             finished = iterations >= sched.total_iterations
             if alongside:
-                report(collect_evaluation(wait=finished))
-                if finished:  # the final evaluation, now
+                if finished:  # the final evaluation, stepped to its end with any still riding
                     start_evaluation()
-                    report(collect_evaluation(wait=True))
                     progress_meta["next_eval"] = env_steps
+                report(collect_evaluations(wait=finished))
             elif eval_due() or finished:
-                report((env_steps, evaluate()))
+                report([(env_steps, evaluate())])
                 progress_meta["next_eval"] = env_steps
             bar.update(task, completed=env_steps, eval=last_eval["text"],
                        rates=f"{rate_env:,.0f} env/s {rate_upd:,.0f} upd/s")
@@ -440,7 +504,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                 break
             if env_steps >= progress_meta["next_checkpoint"]:
                 progress_meta["next_checkpoint"] = env_steps + cfg.checkpoint_every
-                save("periodic")
+                save("periodic", wait=False)
             if stop.signum is not None:
                 save(signal.Signals(stop.signum).name)
                 console.print(f"stopped by {signal.Signals(stop.signum).name}; resume with "
@@ -451,12 +515,11 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                 save("time limit")
                 console.print(f"time limit reached; resume with python -m d2ac_jax.train --resume {out_dir}")
                 break
-            if alongside and eval_due():  # after the saves: a checkpoint never holds a running evaluation
-                report(collect_evaluation(wait=True))  # one evaluation at a time
+            if alongside and eval_due():  # after the saves: a stopped run starts the due one when resumed
                 start_evaluation()
                 progress_meta["next_eval"] = env_steps
         # Still running (a NaN stop, or a resume with nothing left to train): made to its end, not lost.
-        report(collect_evaluation(wait=True))
+        report(collect_evaluations(wait=True))
         log.flush()
     log.close()
 

@@ -14,9 +14,10 @@ updates on sampled windows. Both are pure and vmap over seeds::
     state, metrics = run(state)      # metrics: [8] per key
 
 ``trainer.run_alongside(state, episodes, n)`` does the same while the
-evaluation ``episodes`` (``trainer.evaluator.start(...)``) ride along: their
-envs step in the training envs' physics call, under the deterministic policy
-with the parameters they started with (``evaluation.py``).
+evaluation ``episodes`` (``trainer.evaluator.start(...)``, or several
+evaluations stacked on a slot axis) ride along: their envs step in the
+training envs' physics call, each under the deterministic policy with the
+parameters it started with (``evaluation.py``).
 
 (``sweep.make_sweep`` also passes the runs' shared update count unbatched,
 ``trainer.run(s, n, start_step)``, which keeps an ``updates_per_step`` that is
@@ -38,7 +39,7 @@ from d2ac_jax import delays as delays_lib
 from d2ac_jax.config import TrainConfig
 from d2ac_jax.envs import TrainingEnv, make_env
 from d2ac_jax.envs.training import AutoResetState
-from d2ac_jax.evaluation import EvalEpisodes, Evaluator, make_evaluator
+from d2ac_jax.evaluation import EvalEpisodes, Evaluator, make_evaluator, merge_slots, split_slots
 
 __all__ = ["TrainState", "Trainer", "make_train", "make_update_loop", "transition_row"]
 
@@ -252,8 +253,11 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
             if riders is None:
                 next_env = env.step(state.env, action)
             else:
-                next_env, stepped = env.step_with(state.env, action, riders.env, evaluator.action(riders))
-                riders = evaluator.record(riders, stepped)
+                # Every slot's episodes join the one physics call: [S, E, ...] -> [S * E, ...] and back.
+                slots = riders.slot_shape
+                next_env, stepped = env.step_with(state.env, action, merge_slots(riders.env, slots),
+                                                  merge_slots(evaluator.action(riders), slots))
+                riders = evaluator.record(riders, split_slots(stepped, slots))
         with jax.named_scope("buffer_insert"):
             buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env, augmented))
         ret = state.episode_return + next_env.reward

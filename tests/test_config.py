@@ -104,7 +104,7 @@ def test_empty_file_is_the_defaults(tmp_path):
     ("hidden", (64, 6.5)),
     ("eval_undelayed", 1),
     ("env", 3),
-    ("target_entropy", "low"),
+    ("target_entropy", "low"), ("eval_slots", 1.5),
 ])
 def test_wrong_types_are_named(key, value):
     msg = _error(key, **{key: value})
@@ -125,7 +125,7 @@ def test_int_for_float_and_list_for_tuple_are_accepted():
     ("log_every", -10), ("checkpoint_every", 0), ("keep_checkpoints", 0), ("updates_per_step", 0),
     ("episode_length", 0), ("policy_delay", 0), ("td_bound", -1.0), ("loss_stabiliser", -0.1),
     ("gamma", 1.0), ("gamma", -0.1), ("tau", 0.0), ("tau", 1.5), ("hidden", ()), ("hidden", (64, 0)),
-    ("activation", "sigmoidish"),
+    ("activation", "sigmoidish"), ("eval_slots", 0),
 ])
 def test_impossible_values_are_named(key, value):
     msg = _error(key, **{key: value})

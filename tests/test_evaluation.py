@@ -147,11 +147,11 @@ def test_mean_and_sem_matches_numpy():
 
 # ---------------------------------------------------------------------------------------------- alongside training
 
-def _sweep(chunk_iterations, **kw):
+def _sweep(chunk_iterations, eval_slots=1, **kw):
     from d2ac_jax.sweep import make_sweep
 
     trainer = _trainer(**{"num_seeds": 2, "warmup_steps": 20, **kw})
-    return make_sweep(trainer, 2, chunk_iterations)
+    return make_sweep(trainer, 2, chunk_iterations, eval_slots=eval_slots)
 
 
 def _leaves_equal(a, b):
@@ -177,7 +177,8 @@ def test_alongside_counter_earns_every_reward():
 @pytest.fixture(scope="module")
 def point_sweep():
     """Point env, two delay settings x 2 seeds; chunks of 10 iterations, shorter than an episode."""
-    sweep = _sweep(10, env="point", episode_length=25, delay_sweep=("gamma", "constant:2"), eval_episodes=3)
+    sweep = _sweep(10, eval_slots=2, env="point", episode_length=25, delay_sweep=("gamma", "constant:2"),
+                   eval_episodes=3)
     assert sweep.trainer.evaluator.horizon > 10
     return sweep
 
@@ -220,6 +221,42 @@ def test_alongside_from_any_step_equals_evaluate(point_sweep):
     assert _leaves_equal(episodes.params, params)
     assert not _leaves_equal(state.agent.policy_params, params)
     np.testing.assert_array_equal(np.asarray(sweep.finish_eval(episodes).returns), want)
+
+
+def test_two_evaluations_ride_at_once_each_equal_evaluate(point_sweep):
+    """Two evaluations of two policies, started a chunk apart, in the two slots of one stack:
+    training is as without riders, the older can be finished alone while the younger rides on,
+    and each gives evaluate()'s returns for its own parameters and keys."""
+    sweep = point_sweep
+    keys, first_keys, second_keys = sweep.run_keys(2), sweep.run_keys(5), sweep.run_keys(6)
+    alone = sweep.init(keys)
+    for _ in range(2):
+        alone, _ = sweep.run(alone)
+    state = sweep.init(keys)
+    riders = sweep.idle_riders(state.agent.policy_params, keys)
+    assert np.asarray(sweep.eval_running(riders)).shape == (4, 2)
+    assert not np.any(np.asarray(sweep.eval_running(riders)))
+    want_first = np.asarray(sweep.evaluate(state.agent.policy_params, first_keys))
+    riders = sweep.put_eval(riders, sweep.start_eval(state.agent.policy_params, first_keys), 1)
+    state, riders, _ = sweep.run_alongside(state, riders)
+    want_second = np.asarray(sweep.evaluate(state.agent.policy_params, second_keys))
+    assert not np.array_equal(want_first, want_second)
+    riders = sweep.put_eval(riders, sweep.start_eval(state.agent.policy_params, second_keys), 0)
+    state, riders, _ = sweep.run_alongside(state, riders)
+    assert _leaves_equal(state, alone)
+    np.testing.assert_array_equal(np.asarray(riders.t)[0], [10, 20])  # agent steps each slot has taken
+    assert np.all(np.asarray(sweep.eval_running(riders)))
+    # Episodes last 25 steps and the delay: stepping until the older has ended leaves the younger,
+    # 10 steps behind, running.
+    riders = sweep.finish_eval(riders, np.array([False, True]))
+    running = np.asarray(sweep.eval_running(riders))
+    assert not np.any(running[:, 1]) and np.all(running[:, 0])
+    np.testing.assert_array_equal(np.asarray(riders.returns)[:, 1], want_first)
+    state, riders, _ = sweep.run_alongside(state, riders)  # the younger rides on, then ends alone
+    riders = sweep.finish_eval(riders)
+    assert not np.any(np.asarray(sweep.eval_running(riders)))
+    np.testing.assert_array_equal(np.asarray(riders.returns)[:, 0], want_second)
+    np.testing.assert_array_equal(np.asarray(riders.returns)[:, 1], want_first)  # an ended slot records nothing
 
 
 @pytest.mark.slow
