@@ -19,10 +19,11 @@ and ``finish`` (the while loop above, from wherever the episodes are). Given
 the same parameters and key, both give the same returns. Several evaluations
 can ride at once: stacked (``stack``, ``put``), their leaves get a leading
 slot axis ``[S, E, ...]``, each slot with the policy parameters it started
-with, and every method works per slot (``running`` returns ``[S]``). On a GPU a vector
-env step costs about the same for a few more envs, so the episodes cost
-almost nothing there; on a CPU every env costs its share, so evaluating
-between chunks is cheaper.
+with, and every method works per slot (``running`` returns ``[S]``).
+
+On a GPU a vector env step costs about the same for a few more envs, so the
+episodes cost almost nothing there; on a CPU every env costs its share, so
+evaluating between chunks is cheaper.
 """
 
 from __future__ import annotations
