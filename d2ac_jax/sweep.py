@@ -73,7 +73,6 @@ class Sweep:
     idle_riders: callable  # (policy_params [R], keys [R, 2]) -> riders, all ended: what rides while none runs
     put_eval: callable  # (riders, episodes, slot []) -> riders with slot `slot` replaced; donates riders
     finish_eval: callable  # (riders, which [S] bool | None) -> riders stepped alone until those in `which` have ended
-    stop_eval: callable  # episodes -> episodes, all ended (idle: they ride along recording nothing)
     eval_running: callable  # riders -> [R, S] bool (episodes -> [R])
 
     @property
@@ -106,12 +105,7 @@ class Sweep:
         evaluator = self.trainer.evaluator
         if episodes is not None:
             evaluator = dataclasses.replace(evaluator, episodes=episodes)
-        delay_index = jnp.asarray(self.delay_index, jnp.int32)
-
-        def riders(params, keys):
-            one = jax.vmap(evaluator.start)(params, keys, delay_index)
-            return jax.vmap(lambda e: evaluator.stack(e, slots or self.eval_slots))(one)
-
+        riders = _idle_riders(evaluator, slots or self.eval_slots, jnp.asarray(self.delay_index, jnp.int32))
         return self._sharded(jax.eval_shape(riders, self.abstract_state(keys).agent.policy_params, keys))
 
     def _sharded(self, shapes):
@@ -169,6 +163,14 @@ class Sweep:
         """
         which = jax.ShapeDtypeStruct((self.eval_slots,), jnp.bool_)
         return _compile_in_background(self.finish_eval.lower(self.abstract_riders(keys), which), "compile-finish")
+
+
+def _idle_riders(evaluator, slots: int, delay_index: jax.Array):
+    """``(policy_params [R], keys [R, 2]) -> riders [R, slots, E]``, every episode ended."""
+    def one(params, key, delay):
+        return evaluator.stack(evaluator.stopped(evaluator.start(params, key, delay)), slots)
+
+    return lambda params, keys: jax.vmap(one)(params, keys, delay_index)
 
 
 def _compile_in_background(lowered, thread_name: str) -> concurrent.futures.Future:
@@ -245,9 +247,7 @@ def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int, devices=
     finite = jax.jit(lambda s: all_finite(s.agent))
     episodes = trainer.evaluator
     start_eval = jax.jit(lambda params, keys: jax.vmap(episodes.start)(params, keys, delay_index), **shard)
-    idle_riders = jax.jit(lambda params, keys: jax.vmap(
-        lambda p, k, d: episodes.stack(episodes.stopped(episodes.start(p, k, d)), eval_slots))(params, keys, delay_index),
-        **shard)
+    idle_riders = jax.jit(_idle_riders(episodes, eval_slots, delay_index), **shard)
     put_eval = jax.jit(lambda riders, ep, slot: jax.vmap(episodes.put, in_axes=(0, 0, None))(riders, ep, slot),
                        donate_argnums=0, **shard)
 
@@ -259,5 +259,4 @@ def make_sweep(trainer: Trainer, num_seeds: int, chunk_iterations: int, devices=
                  finite=finite, run_alongside=run_alongside, start_eval=start_eval, idle_riders=idle_riders,
                  put_eval=put_eval,
                  finish_eval=jax.jit(finish_riders, donate_argnums=0, **shard),
-                 stop_eval=jax.jit(jax.vmap(episodes.stopped), donate_argnums=0, **shard),
                  eval_running=jax.jit(jax.vmap(episodes.running)))

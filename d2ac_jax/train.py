@@ -378,8 +378,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         """Starts evaluating the current policy alongside the next chunks (the same episodes as evaluate())."""
         env_steps, taken = sched.env_steps(iterations), wall()  # taken before start_eval's first-call compile
         if all(riding):  # every slot busy: the oldest is stepped alone to its end
-            oldest = min(range(slots), key=lambda i: riding[i]["env_steps"])
-            report(collect_evaluations(wait=True, which=[oldest]))
+            report(collect_evaluations(wait=True, which=_oldest_first(riding)[:1]))
         slot = riding.index(None)
         riders["episodes"] = sweep.put_eval(riders["episodes"],
                                             sweep.start_eval(state.agent.policy_params, eval_keys(env_steps)), slot)
@@ -393,17 +392,16 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         ``wait``: steps the slots ``which`` (default: all busy ones) alone to their ends first.
         Returns (the env steps it is of, its summary text) per evaluation logged.
         """
-        busy = sorted((r["env_steps"], i) for i, r in enumerate(riding) if r is not None)
+        busy = _oldest_first(riding)
         if not busy:
             return []
-        if wait:
+        if wait:  # (only a run alongside has busy slots, so finish_eval is compiling or compiled)
             mask = np.zeros(slots, bool)
-            mask[[i for _, i in busy] if which is None else which] = True
-            finish = finish_eval.result()[0] if finish_eval is not None else sweep.finish_eval
-            riders["episodes"] = finish(riders["episodes"], mask)
+            mask[busy if which is None else which] = True
+            riders["episodes"] = finish_eval.result()[0](riders["episodes"], mask)
         running = np.asarray(jax.device_get(sweep.eval_running(riders["episodes"]))).any(axis=0)  # [S]
         logged, returns = [], None
-        for _, i in busy:
+        for i in busy:
             if running[i]:
                 break
             if returns is None:
@@ -447,8 +445,7 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
         if saved_riding and not adopt:
             returns = np.asarray(jax.device_get(sweep.finish_eval(saved_riders).returns))  # [R, S', E']
             saved = saved_riding["evaluations"]
-            report([log_riding(saved[i], returns[:, i])
-                    for _, i in sorted((e["env_steps"], i) for i, e in enumerate(saved) if e is not None)])
+            report([log_riding(saved[i], returns[:, i]) for i in _oldest_first(saved)])
         # The first evaluation; resumed: the one due at the checkpoint, if any.
         if iterations == 0 and not resume or eval_due():
             if alongside:
@@ -538,6 +535,11 @@ def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboar
                       f"final eval return {last_eval['text']}")
     console.print(f"results in {out_dir}  (plot: python -m d2ac_jax.plot {out_dir})")
     return code
+
+
+def _oldest_first(riding: list[dict | None]) -> list[int]:
+    """The busy slots of ``riding`` (per slot, its evaluation or None), oldest evaluation first."""
+    return sorted((i for i, r in enumerate(riding) if r is not None), key=lambda i: riding[i]["env_steps"])
 
 
 def _last_eval(out_dir: str) -> dict:
