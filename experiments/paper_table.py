@@ -220,12 +220,29 @@ def bold_set(cell: dict) -> set:
     return {a for a, v in cell.items() if v[0] >= floor}
 
 
-def beats(cell: dict, a: str = "d2ac", b: str = "sac") -> bool | None:
-    """Does ``a`` beat ``b`` by more than the combined s.e.m.? None if either is missing."""
+def margin(cell: dict, a: str, b: str) -> tuple[float, float] | None:
+    """``(mean_a - mean_b, sqrt(sem_a^2 + sem_b^2))``; None if either is missing."""
     if a not in cell or b not in cell:
         return None
     (ma, sa, *_), (mb, sb, *_) = cell[a], cell[b]
-    return ma - mb > math.sqrt(sa**2 + sb**2)
+    return ma - mb, math.sqrt(sa**2 + sb**2)
+
+
+def beats(cell: dict, a: str = "d2ac", b: str = "sac") -> bool | None:
+    """Does ``a`` beat ``b`` by more than the combined s.e.m.? None if either is missing."""
+    m = margin(cell, a, b)
+    return None if m is None else m[0] > m[1]
+
+
+def reading(cell: dict, a: str, b: str) -> str:
+    """Which of ``a`` and ``b`` is ahead by more than the combined s.e.m., in words."""
+    m = margin(cell, a, b)
+    if m is None:
+        return "-"
+    diff, combined = m
+    if abs(diff) <= combined:
+        return "within the combined s.e.m."
+    return f"{ALGO_NAMES.get(a if diff > 0 else b, a if diff > 0 else b)} ahead"
 
 
 def programs_markdown(groups, out: str) -> str:
@@ -268,15 +285,27 @@ def markdown(results: dict, envs, algos, delays) -> str:
                 paper.append(f"{p[0]:.1f} ± {p[1]:.1f}" if p else "-")
             lines.append(f"| {DELAY_NAMES.get(delay, delay)} | {ALGO_NAMES.get(algo, algo)} | "
                          + " | ".join(cells) + " | " + " | ".join(paper) + " |")
-    lines += ["", "| Env | Delay | D2AC beats SAC by more than the combined s.e.m.? | D2AC | SAC |",
-              "|---|---|---|---|---|"]
+    lines += ["", "| Env | Delay | D2AC beats SAC by more than the combined s.e.m.? | D2AC | SAC | margin "
+              "| combined s.e.m. |", "|---|---|---|---|---|---|---|"]
     for env in envs:
         for delay in delays:
             cell = results.get((env, delay), {})
-            verdict = beats(cell)
+            verdict, m = beats(cell), margin(cell, "d2ac", "sac")
             fmt = (lambda a: f"{cell[a][0]:.1f} ± {cell[a][1]:.1f}" if a in cell else "-")
             lines.append(f"| {env} | {delay} | {'-' if verdict is None else ('yes' if verdict else 'no')} | "
-                         f"{fmt('d2ac')} | {fmt('sac')} |")
+                         f"{fmt('d2ac')} | {fmt('sac')} | " + ("- | - |" if m is None else f"{m[0]:.1f} | {m[1]:.1f} |"))
+    others = [a for a in algos if a not in ("d2ac", "sac")]
+    if "d2ac" in algos and others:
+        lines += ["", "D2AC against each other method (D2AC's mean minus the other's, and the combined s.e.m.):",
+                  "", "| Env | Delay | Method | D2AC - method | combined s.e.m. | reading |", "|---|---|---|---|---|---|"]
+        for env in envs:
+            for delay in delays:
+                cell = results.get((env, delay), {})
+                for algo in others:
+                    m = margin(cell, "d2ac", algo)
+                    if m is not None:
+                        lines.append(f"| {env} | {delay} | {ALGO_NAMES.get(algo, algo)} | {m[0]:.1f} | {m[1]:.1f} | "
+                                     f"{reading(cell, 'd2ac', algo)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -61,6 +61,12 @@ def test_bold_within_one_sem_of_best_and_beats_rule():
     cell["sac"] = (80.0, 3.0, 4, 0)
     assert paper_table.beats(cell) is True
     assert paper_table.beats({"d2ac": cell["d2ac"]}) is None
+    # The margin table's reading names the method ahead, or neither.
+    assert paper_table.margin(cell, "d2ac", "dsac") == pytest.approx((11.0, math.sqrt(10**2 + 50**2)))
+    assert paper_table.reading(cell, "d2ac", "dsac") == "within the combined s.e.m."
+    assert paper_table.reading(cell, "d2ac", "sac") == "D2AC ahead"
+    assert paper_table.reading(cell, "sac", "d2ac") == "D2AC ahead"
+    assert paper_table.reading(cell, "d2ac", "bpql") == "-"
     m, s = paper_table.mean_sem([1.0, 2.0, 4.0])
     assert m == pytest.approx(7 / 3) and s == pytest.approx(np.std([1, 2, 4], ddof=1) / math.sqrt(3))
 
@@ -99,3 +105,16 @@ def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
     assert os.path.getsize(os.path.join(out, "curves_point_gamma.png")) > 0
     # Finished runs are skipped: a third call trains nothing and still succeeds.
     assert paper_table.main(["--quick", "--out", out]) == 0
+
+
+def test_markdown_compares_d2ac_with_every_other_method_present():
+    """The check table gives the margin against SAC; a second table does the same for each other method."""
+    results = {("hopper", "gamma"): {"d2ac": (100.0, 3.0, 4, 0), "sac": (90.0, 4.0, 4, 0),
+                                     "bpql": (120.0, 5.0, 4, 0), "dsac": (99.0, 1.0, 4, 0)},
+               ("walker2d", "gamma"): {"sac": (1.0, 1.0, 4, 0)}}
+    text = paper_table.markdown(results, ("hopper", "walker2d"), ("d2ac", "dsac", "sac", "bpql"), ("gamma",))
+    assert "| hopper | gamma | yes | 100.0 ± 3.0 | 90.0 ± 4.0 | 10.0 | 5.0 |" in text  # sqrt(9 + 16) = 5
+    assert "| walker2d | gamma | - | - | 1.0 ± 1.0 | - | - |" in text
+    assert "| hopper | gamma | DSAC | 1.0 | 3.2 | within the combined s.e.m. |" in text  # sqrt(10) = 3.16
+    assert f"| hopper | gamma | BPQL | -20.0 | {math.sqrt(34):.1f} | BPQL ahead |" in text
+    assert text.count("| walker2d | gamma |") == 1  # no D2AC run there: no comparison rows
