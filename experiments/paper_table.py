@@ -38,7 +38,9 @@ When all runs are done (or with ``--table-only``) it writes ``OUT/RESULTS.md``:
 final evaluation return, mean ± s.e.m. over seeds, best within one s.e.m. of
 the best in bold, the paper's numbers beside ours, and per env and delay the
 check "D2AC beats SAC by more than the combined s.e.m."
-(sqrt(sem_d2ac^2 + sem_sac^2)); plus one learning-curve PNG per env and delay.
+(sqrt(sem_d2ac^2 + sem_sac^2)), the same margin of D2AC against each other
+method, and one table of the learning curves per (env, algorithm); plus one
+learning-curve PNG per env and delay.
 The curves of any run directory can be redrawn with ``python -m d2ac_jax.plot DIR``.
 """
 
@@ -309,6 +311,42 @@ def markdown(results: dict, envs, algos, delays) -> str:
     return "\n".join(lines) + "\n"
 
 
+def curves_markdown(groups, out: str, envs, algos, delays) -> str:
+    """Per (env, algorithm) that has evaluations, one table: mean ± s.e.m. over seeds at each evaluation.
+
+    Rows are the evaluations' env steps (with the updates done by then), one
+    column per delay; the parts of a split program are merged.
+    """
+    from d2ac_jax.run_log import read_jsonl
+
+    blocks = []
+    for env in envs:
+        for algo in algos:
+            values: dict = {}  # env steps -> delay -> returns of the seeds
+            updates: dict = {}
+            for g_env, g_algo, _, name in groups:
+                if (g_env, g_algo) != (env, algo):
+                    continue
+                for r in read_jsonl(os.path.join(out, name, "eval.jsonl")):
+                    if r.get("return_mean") is None:
+                        continue
+                    values.setdefault(r["env_steps"], {}).setdefault(r.get("delay"), []).append(r["return_mean"])
+                    updates[r["env_steps"]] = r.get("updates")
+            if not values:
+                continue
+            lines = [f"{env}, {ALGO_NAMES.get(algo, algo)}:", "",
+                     "| env steps | updates | " + " | ".join(delays) + " |", "|---|---|" + "---|" * len(delays)]
+            for step in sorted(values):
+                cells = []
+                for delay in delays:
+                    vals = values[step].get(delay)
+                    cells.append("-" if not vals else "{:.0f} ± {:.0f}".format(*mean_sem(vals)))
+                done = updates[step]
+                lines.append(f"| {step:,} | {'-' if done is None else f'{done:,}'} | " + " | ".join(cells) + " |")
+            blocks.append("\n".join(lines) + "\n")
+    return "\n".join(blocks)
+
+
 def plot_curves(groups, out: str, envs, delays) -> list[str]:
     import matplotlib
 
@@ -393,6 +431,8 @@ def main(argv=None) -> int:
         f.write(markdown(results, envs, algos, delays))
         f.write("\n## Programs\n\n")
         f.write(programs_markdown(groups, args.out))
+        f.write("\n## Learning curves\n\nEvaluation return, mean ± s.e.m. over seeds, at each evaluation.\n\n")
+        f.write(curves_markdown(groups, args.out, envs, algos, delays))
     plot_curves(groups, args.out, envs, delays)
     print(f"{'all runs finished' if done else 'runs left: run again to continue'}; "
           f"table in {os.path.join(args.out, 'RESULTS.md')}")

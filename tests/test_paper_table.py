@@ -1,5 +1,6 @@
 """experiments/paper_table.py: grouping, the bold and 'beats' rules, and a resumable quick run."""
 
+import json
 import math
 import os
 import sys
@@ -103,6 +104,17 @@ def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
     m, s = paper_table.mean_sem(finals["point_d2ac"]["gamma"])
     assert f"{m:.1f} ± {s:.1f}" in text
     assert os.path.getsize(os.path.join(out, "curves_point_gamma.png")) > 0
+    # The learning-curve table: one row per evaluation, the seeds' mean ± s.e.m. per delay (read back here).
+    rows = [json.loads(line) for line in open(os.path.join(out, "point_sac", "eval.jsonl"))]
+    steps = sorted({r["env_steps"] for r in rows})
+    table = text[text.index("point, SAC:"):]
+    for step in steps:
+        at = {d: [r["return_mean"] for r in rows if r["env_steps"] == step and r["delay"] == d]
+              for d in ("constant:1", "gamma")}
+        upd = next(r["updates"] for r in rows if r["env_steps"] == step)
+        cells = " | ".join("{:.0f} ± {:.0f}".format(*paper_table.mean_sem(at[d])) for d in ("constant:1", "gamma"))
+        assert f"| {step:,} | {upd:,} | {cells} |" in table
+    assert len(steps) >= 2
     # Finished runs are skipped: a third call trains nothing and still succeeds.
     assert paper_table.main(["--quick", "--out", out]) == 0
 
