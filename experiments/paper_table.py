@@ -244,7 +244,8 @@ def reading(cell: dict, a: str, b: str) -> str:
     diff, combined = m
     if abs(diff) <= combined:
         return "within the combined s.e.m."
-    return f"{ALGO_NAMES.get(a if diff > 0 else b, a if diff > 0 else b)} ahead"
+    ahead = a if diff > 0 else b
+    return f"{ALGO_NAMES.get(ahead, ahead)} ahead"
 
 
 def programs_markdown(groups, out: str) -> str:
