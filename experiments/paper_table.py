@@ -318,32 +318,36 @@ def curves_markdown(groups, out: str, envs, algos, delays) -> str:
     Rows are the evaluations' env steps (with the updates done by then), one
     column per delay; the parts of a split program are merged.
     """
+    from d2ac_jax.plot import curve
     from d2ac_jax.run_log import read_jsonl
 
     blocks = []
     for env in envs:
         for algo in algos:
-            values: dict = {}  # env steps -> delay -> returns of the seeds
+            cells: dict = {}  # env steps -> delay -> "mean ± s.e.m."
             updates: dict = {}
-            for g_env, g_algo, _, name in groups:
+            for g_env, g_algo, g_delays, name in groups:
                 if (g_env, g_algo) != (env, algo):
                     continue
-                for r in read_jsonl(os.path.join(out, name, "eval.jsonl")):
-                    if r.get("return_mean") is None:
+                run_dir = os.path.join(out, name)
+                updates.update((r["env_steps"], r.get("updates"))
+                               for r in read_jsonl(os.path.join(run_dir, "eval.jsonl"))
+                               if r.get("return_mean") is not None)
+                for delay in g_delays:
+                    try:
+                        steps, mean, sem, _ = curve(run_dir, delay=delay)
+                    except ValueError:  # no evaluation of this delay yet
                         continue
-                    values.setdefault(r["env_steps"], {}).setdefault(r.get("delay"), []).append(r["return_mean"])
-                    updates[r["env_steps"]] = r.get("updates")
-            if not values:
+                    for step, m, e in zip(steps.tolist(), mean, sem):
+                        cells.setdefault(step, {})[delay] = f"{m:.0f} ± {e:.0f}"
+            if not cells:
                 continue
             lines = [f"{env}, {ALGO_NAMES.get(algo, algo)}:", "",
                      "| env steps | updates | " + " | ".join(delays) + " |", "|---|---|" + "---|" * len(delays)]
-            for step in sorted(values):
-                cells = []
-                for delay in delays:
-                    vals = values[step].get(delay)
-                    cells.append("-" if not vals else "{:.0f} ± {:.0f}".format(*mean_sem(vals)))
+            for step in sorted(cells):
                 done = updates[step]
-                lines.append(f"| {step:,} | {'-' if done is None else f'{done:,}'} | " + " | ".join(cells) + " |")
+                lines.append(f"| {step:,} | {'-' if done is None else f'{done:,}'} | "
+                             + " | ".join(cells[step].get(delay, "-") for delay in delays) + " |")
             blocks.append("\n".join(lines) + "\n")
     return "\n".join(blocks)
 
