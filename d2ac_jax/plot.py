@@ -27,12 +27,15 @@ def delays_in(run_dir: str, stream: str = "eval") -> list:
     return list(dict.fromkeys(r.get("delay") for r in rows)) or [None]
 
 
-def curve(run_dir: str, metric: str = "return_mean", stream: str = "eval", delay: str | None = None):
+def curve(run_dir: str, metric: str = "return_mean", stream: str = "eval", delay: str | None = None,
+          rows: list[dict] | None = None):
     """``(env_steps [T], mean [T], sem [T], num_seeds)`` over the seeds of one run.
 
-    In a delay-sweep directory, ``delay`` picks the setting.
+    In a delay-sweep directory, ``delay`` picks the setting. ``rows``: the stream's rows, where
+    the caller has read them already (several delays of one directory).
     """
-    rows = read_jsonl(os.path.join(run_dir, f"{stream}.jsonl"))
+    if rows is None:
+        rows = read_jsonl(os.path.join(run_dir, f"{stream}.jsonl"))
     if not rows:
         raise ValueError(f"{run_dir}: no {stream}.jsonl rows; is it a d2ac-jax run directory?")
     by_step = defaultdict(list)

@@ -58,6 +58,8 @@ sys.path.insert(0, os.path.dirname(HERE))
 
 from d2ac_jax import delays as delays_lib  # noqa: E402
 from d2ac_jax.evaluation import mean_and_sem as mean_sem  # noqa: E402
+from d2ac_jax.plot import curve  # noqa: E402
+from d2ac_jax.run_log import last_evaluation, read_jsonl  # noqa: E402
 
 ALGOS = ("d2ac", "dsac", "sac", "sac_sdr", "sac_aug", "bpql")
 DELAYS = ("gamma", "uniform", "double_gaussian", "constant:5")
@@ -194,8 +196,6 @@ def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: l
 
 def final_returns(run_dir: str) -> tuple[int, dict[str, list[float]]]:
     """``(env_steps, delay -> final evaluation return of each seed)`` of the run's last evaluation."""
-    from d2ac_jax.run_log import last_evaluation
-
     step, rows = last_evaluation(run_dir)
     out: dict[str, list[float]] = {}
     for r in rows:
@@ -312,34 +312,44 @@ def markdown(results: dict, envs, algos, delays) -> str:
     return "\n".join(lines) + "\n"
 
 
-def curves_markdown(groups, out: str, envs, algos, delays) -> str:
+def read_curves(groups, out: str) -> dict:
+    """``(env, algo, delay) -> (env steps [T], mean [T], s.e.m. [T], seeds, updates [T])`` of the
+    evaluation return over seeds, for every delay of every run directory that has evaluations of it.
+
+    Each ``eval.jsonl`` is read once; the learning-curve tables and the PNGs both draw from this.
+    """
+    curves = {}
+    for env, algo, g_delays, name in groups:
+        run_dir = os.path.join(out, name)
+        rows = read_jsonl(os.path.join(run_dir, "eval.jsonl"))
+        updates = {r["env_steps"]: r.get("updates") for r in rows if r.get("return_mean") is not None}
+        for delay in g_delays:
+            try:
+                steps, mean, sem, seeds = curve(run_dir, delay=delay, rows=rows)
+            except ValueError:  # no evaluation of this delay yet
+                continue
+            curves[env, algo, delay] = (steps, mean, sem, seeds, [updates[s] for s in steps.tolist()])
+    return curves
+
+
+def curves_markdown(curves: dict, envs, algos, delays) -> str:
     """Per (env, algorithm) that has evaluations, one table: mean ± s.e.m. over seeds at each evaluation.
 
-    Rows are the evaluations' env steps (with the updates done by then), one
-    column per delay; the parts of a split program are merged.
+    ``curves`` as ``read_curves`` gives them. Rows are the evaluations' env steps (with the updates
+    done by then), one column per delay; the parts of a split program are merged.
     """
-    from d2ac_jax.plot import curve
-    from d2ac_jax.run_log import read_jsonl
-
     blocks = []
     for env in envs:
         for algo in algos:
             cells: dict = {}  # env steps -> delay -> "mean ± s.e.m."
             updates: dict = {}
-            for g_env, g_algo, g_delays, name in groups:
-                if (g_env, g_algo) != (env, algo):
+            for delay in delays:
+                if (env, algo, delay) not in curves:
                     continue
-                run_dir = os.path.join(out, name)
-                updates.update((r["env_steps"], r.get("updates"))
-                               for r in read_jsonl(os.path.join(run_dir, "eval.jsonl"))
-                               if r.get("return_mean") is not None)
-                for delay in g_delays:
-                    try:
-                        steps, mean, sem, _ = curve(run_dir, delay=delay)
-                    except ValueError:  # no evaluation of this delay yet
-                        continue
-                    for step, m, e in zip(steps.tolist(), mean, sem):
-                        cells.setdefault(step, {})[delay] = f"{m:.0f} ± {e:.0f}"
+                steps, mean, sem, _, done = curves[env, algo, delay]
+                for step, m, e, u in zip(steps.tolist(), mean, sem, done):
+                    cells.setdefault(step, {})[delay] = f"{m:.0f} ± {e:.0f}"
+                    updates.setdefault(step, u)
             if not cells:
                 continue
             lines = [f"{env}, {ALGO_NAMES.get(algo, algo)}:", "",
@@ -352,25 +362,20 @@ def curves_markdown(groups, out: str, envs, algos, delays) -> str:
     return "\n".join(blocks)
 
 
-def plot_curves(groups, out: str, envs, delays) -> list[str]:
+def plot_curves(curves: dict, out: str, envs, delays) -> list[str]:
+    """One PNG per env and delay, a line per algorithm (``curves`` as ``read_curves`` gives them)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from d2ac_jax.plot import curve
 
     paths = []
     for env in envs:
         for delay in delays:
             fig, ax = plt.subplots(figsize=(6, 4))
             drawn = False
-            for g_env, algo, g_delays, name in groups:
-                if g_env != env or delay not in g_delays:
-                    continue
-                try:
-                    steps, mean, sem, seeds = curve(os.path.join(out, name), delay=delay)
-                except ValueError:
+            for (c_env, algo, c_delay), (steps, mean, sem, seeds, _) in curves.items():
+                if (c_env, c_delay) != (env, delay):
                     continue
                 line, = ax.plot(steps, mean, label=f"{ALGO_NAMES.get(algo, algo)} ({seeds} seeds)")
                 ax.fill_between(steps, mean - sem, mean + sem, color=line.get_color(), alpha=0.2, linewidth=0)
@@ -437,8 +442,9 @@ def main(argv=None) -> int:
         f.write("\n## Programs\n\n")
         f.write(programs_markdown(groups, args.out))
         f.write("\n## Learning curves\n\nEvaluation return, mean ± s.e.m. over seeds, at each evaluation.\n\n")
-        f.write(curves_markdown(groups, args.out, envs, algos, delays))
-    plot_curves(groups, args.out, envs, delays)
+        curves = read_curves(groups, args.out)
+        f.write(curves_markdown(curves, envs, algos, delays))
+    plot_curves(curves, args.out, envs, delays)
     print(f"{'all runs finished' if done else 'runs left: run again to continue'}; "
           f"table in {os.path.join(args.out, 'RESULTS.md')}")
     return 0 if done else 3
