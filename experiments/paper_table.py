@@ -22,8 +22,11 @@ so resume it on the machine that wrote them; on a machine that does not keep
 them between commands, ``--min-left`` (above: 500 s of the command's 560)
 makes a command start only the programs it can finish. If one whole
 program does not fit a command, ``--delays-per-program 2`` splits each into
-two programs of 8 runs (the table and plots merge the parts; later commands,
-with the flag or without, keep the layout they find in OUT).
+two programs of 8 runs (the table and plots merge the parts). Run
+directories already in OUT keep the delays they hold, whatever the flag;
+it splits only the delays that no directory holds yet, so a short command
+can run ``--delays-per-program 1`` (one delay, 4 runs) and a later one the
+other three as one program.
 
 Each (env, algorithm) is ONE training program: every delay setting and seed
 runs side by side (``python -m d2ac_jax.train --delays ...``), in its own run
@@ -50,6 +53,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import time
 
@@ -101,46 +105,66 @@ def run_groups(envs, algos, delays, per_program: int | None = None,
     ``<env>_<algo>_part<i>``): smaller programs for a machine whose command
     limit one whole program would not fit.
 
-    With ``out``, an (env, algorithm) whose runs are already under ``out`` in
-    another layout keeps that layout (read from the first part's
-    ``config.yaml``), so that a table redrawn or a program continued without
-    the flag that made them neither misses those runs nor trains them twice.
+    With ``out``, the run directories of (env, algorithm) already under
+    ``out`` (``<env>_<algo>`` and ``<env>_<algo>_part<i>``, each with the
+    delays of its ``config.yaml``) keep the delays they hold, whatever split
+    made them; only the delays that none of them holds are split by
+    ``per_program``, into parts numbered after the last part on disk. So a
+    table redrawn or a program continued with another flag neither misses
+    runs nor trains them twice, and a short command can run one part of
+    a few delays and a later, longer one the rest as one program.
     """
     delays = tuple(delays)
-
-    def layout(env, algo, n):
-        parts = [delays[i:i + n] for i in range(0, len(delays), n)]
-        return [(env, algo, part, f"{env}_{algo}" if len(parts) == 1 else f"{env}_{algo}_part{i + 1}")
-                for i, part in enumerate(parts)]
-
-    requested = min(per_program or len(delays), len(delays))
     groups = []
     for env in envs:
         for algo in algos:
-            found = _layout_on_disk(out, env, algo, delays) if out else None
-            chosen = layout(env, algo, requested if found is None else found)
-            if found is not None and found != requested:
-                names = ", ".join(g[3] for g in chosen)
-                print(f"{env} x {algo}: continuing the layout already in {out} ({names})", flush=True)
-            groups += chosen
+            found = _programs_on_disk(out, env, algo) if out else []
+            covered: set[str] = set()
+            kept = []
+            for name, held in found:
+                mine = tuple(d for d in held if d in delays and d not in covered)
+                if mine:  # a directory whose delays are all held elsewhere (or not asked for) is left out
+                    kept.append((env, algo, mine, name))
+                    covered.update(mine)
+            rest = tuple(d for d in delays if d not in covered)
+            n = min(per_program or len(rest), len(rest)) if rest else 0
+            parts = [rest[i:i + n] for i in range(0, len(rest), n)] if rest else []
+            if not found and len(parts) == 1:
+                new = [(env, algo, parts[0], f"{env}_{algo}")]
+            else:
+                first = 1 + max((_part_index(name) for name, _ in found), default=0)
+                new = [(env, algo, part, f"{env}_{algo}_part{first + i}") for i, part in enumerate(parts)]
+            if kept and (len(kept) > 1 or new):
+                print(f"{env} x {algo}: the runs already in {out} keep their delays ({_describe(kept)})"
+                      + (f"; the rest go to {_describe(new)}" if new else ""), flush=True)
+            groups += kept + new
     return groups
 
 
-def _layout_on_disk(out: str, env: str, algo: str, delays: tuple[str, ...]) -> int | None:
-    """Delays per program of the runs of (env, algo) already under ``out``:
-    ``len(delays)`` for one whole program, the length of part 1's delays for
-    parts; None when there are none, or when part 1's delays do not start
-    ``delays`` (parts of another sweep)."""
+def _describe(groups) -> str:
+    return "; ".join(f"{name}: {','.join(ds)}" for *_, ds, name in groups)
+
+
+def _part_index(name: str) -> int:
+    """``i`` of ``<env>_<algo>_part<i>``, 0 for a whole program's directory."""
+    match = re.search(r"_part(\d+)$", name)
+    return int(match.group(1)) if match else 0
+
+
+def _programs_on_disk(out: str, env: str, algo: str) -> list[tuple[str, tuple[str, ...]]]:
+    """``(run dir name, delays of its config.yaml)`` of (env, algo)'s programs under ``out``:
+    the whole program's directory first, then the parts in order of their index."""
     import yaml
 
-    if os.path.exists(os.path.join(out, f"{env}_{algo}", "config.yaml")):
-        return len(delays)
-    first = os.path.join(out, f"{env}_{algo}_part1", "config.yaml")
-    if not os.path.exists(first):
-        return None
-    with open(first) as f:
-        part = tuple(yaml.safe_load(f).get("delay_sweep") or ())
-    return len(part) if part and part == delays[:len(part)] else None
+    pattern = re.compile(rf"{re.escape(env)}_{re.escape(algo)}(_part\d+)?")
+    names = [n for n in os.listdir(out) if pattern.fullmatch(n)
+             and os.path.exists(os.path.join(out, n, "config.yaml"))] if os.path.isdir(out) else []
+    found = []
+    for name in sorted(names, key=_part_index):
+        with open(os.path.join(out, name, "config.yaml")) as f:
+            cfg = yaml.safe_load(f) or {}
+        found.append((name, tuple(cfg.get("delay_sweep") or ())))
+    return found
 
 
 def _summary(run_dir: str) -> dict | None:

@@ -39,19 +39,38 @@ def _made(out, name, delay_sweep):
     (out / name / "config.yaml").write_text("delay_sweep:\n" + "".join(f"- {d}\n" for d in delay_sweep))
 
 
-def test_layout_already_on_disk_is_kept(tmp_path):
-    """Runs made with --delays-per-program 2 are found (and continued) without the flag, and a whole
-    program is not split by it; parts made with other delays are not mistaken for this layout."""
+def test_runs_on_disk_keep_their_delays_and_the_flag_splits_only_the_rest(tmp_path):
+    """Runs made with --delays-per-program 2 are found (and continued) without the flag, a whole
+    program is not split by it, and a part of one delay leaves the other three to one new part."""
     D = paper_table.DELAYS
     _made(tmp_path, "walker2d_sac_part1", D[:2])
     _made(tmp_path, "hopper_sac", D)
     _made(tmp_path, "hopper_d2ac_part1", ("uniform",))
+    _made(tmp_path, "hopper_sac_sdr_part1", ("gamma",))  # another algorithm, whose name hopper_sac starts
     groups = paper_table.run_groups(["walker2d", "hopper"], ["sac", "d2ac"], D, None, out=str(tmp_path))
     assert groups == [("walker2d", "sac", D[:2], "walker2d_sac_part1"), ("walker2d", "sac", D[2:], "walker2d_sac_part2"),
                       ("walker2d", "d2ac", D, "walker2d_d2ac"), ("hopper", "sac", D, "hopper_sac"),
-                      ("hopper", "d2ac", D, "hopper_d2ac")]
+                      ("hopper", "d2ac", ("uniform",), "hopper_d2ac_part1"),
+                      ("hopper", "d2ac", ("gamma", "double_gaussian", "constant:5"), "hopper_d2ac_part2")]
     split = paper_table.run_groups(["hopper"], ["sac", "dsac"], D, 3, out=str(tmp_path))
     assert [g[3] for g in split] == ["hopper_sac", "hopper_dsac_part1", "hopper_dsac_part2"]
+    ones = paper_table.run_groups(["walker2d"], ["sac"], D, 1, out=str(tmp_path))
+    assert ones == [("walker2d", "sac", D[:2], "walker2d_sac_part1"), ("walker2d", "sac", D[2:3], "walker2d_sac_part2"),
+                    ("walker2d", "sac", D[3:], "walker2d_sac_part3")]
+
+
+def test_a_delay_held_twice_is_read_from_one_directory_only(tmp_path):
+    """Every requested delay lands in exactly one group; a directory whose delays all lie in
+    earlier ones is left out, and delays not asked for are not read from any."""
+    D = paper_table.DELAYS
+    _made(tmp_path, "hopper_sac", D[:2])
+    _made(tmp_path, "hopper_sac_part1", D[1:3])
+    _made(tmp_path, "hopper_sac_part2", D[:1])
+    groups = paper_table.run_groups(["hopper"], ["sac"], D, None, out=str(tmp_path))
+    assert groups == [("hopper", "sac", D[:2], "hopper_sac"), ("hopper", "sac", D[2:3], "hopper_sac_part1"),
+                      ("hopper", "sac", D[3:], "hopper_sac_part3")]
+    only = paper_table.run_groups(["hopper"], ["sac"], ("double_gaussian",), None, out=str(tmp_path))
+    assert only == [("hopper", "sac", ("double_gaussian",), "hopper_sac_part1")]
 
 
 def test_bold_within_one_sem_of_best_and_beats_rule():
