@@ -426,7 +426,8 @@ def main(argv=None) -> int:
     p.add_argument("--delays", default=",".join(DELAYS))
     p.add_argument("--seeds", type=int, default=4)
     p.add_argument("--delays-per-program", type=int, metavar="N",
-                   help="split each (env, algorithm) into programs of N delays (default: all in one)")
+                   help="split each (env, algorithm) into programs of N delays (default: all in one); "
+                        "run directories already in OUT keep the delays they hold")
     p.add_argument("--total-steps", type=int, help="env steps per run (default: the env config's)")
     p.add_argument("--time-limit", type=float, help="seconds for this invocation; resumable")
     p.add_argument("--min-left", type=float, default=60.0,
