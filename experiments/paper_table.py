@@ -121,18 +121,18 @@ def run_groups(envs, algos, delays, per_program: int | None = None,
             found = _programs_on_disk(out, env, algo) if out else []
             covered: set[str] = set()
             kept = []
-            for name, held in found:
+            for _, name, held in found:
                 mine = tuple(d for d in held if d in delays and d not in covered)
                 if mine:  # a directory whose delays are all held elsewhere (or not asked for) is left out
                     kept.append((env, algo, mine, name))
                     covered.update(mine)
             rest = tuple(d for d in delays if d not in covered)
-            n = min(per_program or len(rest), len(rest)) if rest else 0
-            parts = [rest[i:i + n] for i in range(0, len(rest), n)] if rest else []
+            n = per_program or len(rest) or 1
+            parts = [rest[i:i + n] for i in range(0, len(rest), n)]
             if not found and len(parts) == 1:
                 new = [(env, algo, parts[0], f"{env}_{algo}")]
             else:
-                first = 1 + max((_part_index(name) for name, _ in found), default=0)
+                first = 1 + max((index for index, *_ in found), default=0)
                 new = [(env, algo, part, f"{env}_{algo}_part{first + i}") for i, part in enumerate(parts)]
             if kept and (len(kept) > 1 or new):
                 print(f"{env} x {algo}: the runs already in {out} keep their delays ({_describe(kept)})"
@@ -145,26 +145,21 @@ def _describe(groups) -> str:
     return "; ".join(f"{name}: {','.join(ds)}" for *_, ds, name in groups)
 
 
-def _part_index(name: str) -> int:
-    """``i`` of ``<env>_<algo>_part<i>``, 0 for a whole program's directory."""
-    match = re.search(r"_part(\d+)$", name)
-    return int(match.group(1)) if match else 0
-
-
-def _programs_on_disk(out: str, env: str, algo: str) -> list[tuple[str, tuple[str, ...]]]:
-    """``(run dir name, delays of its config.yaml)`` of (env, algo)'s programs under ``out``:
-    the whole program's directory first, then the parts in order of their index."""
+def _programs_on_disk(out: str, env: str, algo: str) -> list[tuple[int, str, tuple[str, ...]]]:
+    """``(part index, run dir name, delays of its config.yaml)`` of (env, algo)'s programs under
+    ``out``, in order of the index: 0 for the whole program's ``<env>_<algo>``, i for ``..._part<i>``."""
     import yaml
 
-    pattern = re.compile(rf"{re.escape(env)}_{re.escape(algo)}(_part\d+)?")
-    names = [n for n in os.listdir(out) if pattern.fullmatch(n)
-             and os.path.exists(os.path.join(out, n, "config.yaml"))] if os.path.isdir(out) else []
+    pattern = re.compile(rf"{re.escape(env)}_{re.escape(algo)}(?:_part(\d+))?")
     found = []
-    for name in sorted(names, key=_part_index):
-        with open(os.path.join(out, name, "config.yaml")) as f:
-            cfg = yaml.safe_load(f) or {}
-        found.append((name, tuple(cfg.get("delay_sweep") or ())))
-    return found
+    for name in os.listdir(out) if os.path.isdir(out) else []:
+        match = pattern.fullmatch(name)
+        path = os.path.join(out, name, "config.yaml")
+        if match and os.path.exists(path):
+            with open(path) as f:
+                cfg = yaml.safe_load(f) or {}
+            found.append((int(match.group(1) or 0), name, tuple(cfg.get("delay_sweep") or ())))
+    return sorted(found)
 
 
 def _summary(run_dir: str) -> dict | None:
