@@ -223,12 +223,15 @@ def final_returns(run_dir: str) -> tuple[int, dict[str, list[float]]]:
 
 
 def collect(groups, out: str) -> dict:
-    """``results[(env, delay)][algo] = (mean, sem, n_seeds, env_steps)``."""
+    """``results[(env, delay)][algo] = (mean, sem, n_seeds, env_steps)``, each delay from the one
+    group that ``run_groups`` gave it (a directory's other delays are read from their own group)."""
     results: dict = {}
     for env, algo, delays, name in groups:
         steps, finals = final_returns(os.path.join(out, name))
-        for delay, vals in finals.items():
-            results.setdefault((env, delay), {})[algo] = (*mean_sem(vals), len(vals), steps)
+        for delay in delays:
+            if delay in finals:
+                vals = finals[delay]
+                results.setdefault((env, delay), {})[algo] = (*mean_sem(vals), len(vals), steps)
     return results
 
 

@@ -71,6 +71,14 @@ def test_a_delay_held_twice_is_read_from_one_directory_only(tmp_path):
                       ("hopper", "sac", D[3:], "hopper_sac_part3")]
     only = paper_table.run_groups(["hopper"], ["sac"], ("double_gaussian",), None, out=str(tmp_path))
     assert only == [("hopper", "sac", ("double_gaussian",), "hopper_sac_part1")]
+    # The final returns, too, come from the directory the group names: uniform from hopper_sac, not part1.
+    for name, value in (("hopper_sac", 10.0), ("hopper_sac_part1", 20.0)):
+        with open(tmp_path / name / "eval.jsonl", "w") as f:
+            for d in D:
+                f.write(json.dumps({"env_steps": 100, "delay": d, "seed": 0, "return_mean": value}) + "\n")
+    results = paper_table.collect(groups, str(tmp_path))
+    assert [results[("hopper", d)]["sac"][0] for d in D[:3]] == [10.0, 10.0, 20.0]
+    assert ("hopper", D[3]) not in results
 
 
 def test_bold_within_one_sem_of_best_and_beats_rule():
