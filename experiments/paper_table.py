@@ -63,7 +63,7 @@ sys.path.insert(0, os.path.dirname(HERE))
 from d2ac_jax import delays as delays_lib  # noqa: E402
 from d2ac_jax.evaluation import mean_and_sem as mean_sem  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
-from d2ac_jax.run_log import last_evaluation, read_jsonl  # noqa: E402
+from d2ac_jax.run_log import read_jsonl  # noqa: E402
 
 ALGOS = ("d2ac", "dsac", "sac", "sac_sdr", "sac_aug", "bpql")
 DELAYS = ("gamma", "uniform", "double_gaussian", "constant:5")
@@ -213,25 +213,13 @@ def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: l
     return all_finished(groups, out)
 
 
-def final_returns(run_dir: str) -> tuple[int, dict[str, list[float]]]:
-    """``(env_steps, delay -> final evaluation return of each seed)`` of the run's last evaluation."""
-    step, rows = last_evaluation(run_dir)
-    out: dict[str, list[float]] = {}
-    for r in rows:
-        out.setdefault(r.get("delay"), []).append(r["return_mean"])
-    return step or 0, out
-
-
-def collect(groups, out: str) -> dict:
-    """``results[(env, delay)][algo] = (mean, sem, n_seeds, env_steps)``, each delay from the one
-    group that ``run_groups`` gave it (a directory's other delays are read from their own group)."""
+def collect(curves: dict) -> dict:
+    """``results[(env, delay)][algo] = (mean, sem)`` of the final evaluation return over seeds: the
+    last point of each learning curve (``curves`` as ``read_curves`` gives them, so each delay
+    comes from the one group that ``run_groups`` gave it)."""
     results: dict = {}
-    for env, algo, delays, name in groups:
-        steps, finals = final_returns(os.path.join(out, name))
-        for delay in delays:
-            if delay in finals:
-                vals = finals[delay]
-                results.setdefault((env, delay), {})[algo] = (*mean_sem(vals), len(vals), steps)
+    for (env, algo, delay), (_, mean, sem, *_) in curves.items():
+        results.setdefault((env, delay), {})[algo] = (float(mean[-1]), float(sem[-1]))
     return results
 
 
@@ -248,7 +236,7 @@ def margin(cell: dict, a: str, b: str) -> tuple[float, float] | None:
     """``(mean_a - mean_b, sqrt(sem_a^2 + sem_b^2))``; None if either is missing."""
     if a not in cell or b not in cell:
         return None
-    (ma, sa, *_), (mb, sb, *_) = cell[a], cell[b]
+    (ma, sa), (mb, sb) = cell[a], cell[b]
     return ma - mb, math.sqrt(sa**2 + sb**2)
 
 
@@ -301,7 +289,7 @@ def markdown(results: dict, envs, algos, delays) -> str:
             for env in envs:
                 cell = results.get((env, delay), {})
                 if algo in cell:
-                    m, s, n, _ = cell[algo]
+                    m, s = cell[algo]
                     text = f"{m:.1f} ± {s:.1f}"
                     cells.append(f"**{text}**" if algo in bold_set(cell) else text)
                 else:
@@ -338,7 +326,8 @@ def read_curves(groups, out: str) -> dict:
     """``(env, algo, delay) -> (env steps [T], mean [T], s.e.m. [T], seeds, updates [T])`` of the
     evaluation return over seeds, for every delay of every run directory that has evaluations of it.
 
-    Each ``eval.jsonl`` is read once; the learning-curve tables and the PNGs both draw from this.
+    Each ``eval.jsonl`` is read once; the final-return table (``collect``), the learning-curve
+    tables and the PNGs all draw from this.
     """
     curves = {}
     for env, algo, g_delays, name in groups:
@@ -455,7 +444,8 @@ def main(argv=None) -> int:
     groups = run_groups(envs, algos, delays, args.delays_per_program, out=args.out)
     done = (all_finished(groups, args.out) if args.table_only else
             train_groups(groups, args.out, seeds, total, extra, args.time_limit, args.min_left))
-    results = collect(groups, args.out)
+    curves = read_curves(groups, args.out)
+    results = collect(curves)
     with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
         f.write("# Final evaluation return, mean ± s.e.m. over seeds\n\n")
         f.write(f"Command: python experiments/paper_table.py {' '.join(argv if argv is not None else sys.argv[1:])}\n\n")
@@ -465,7 +455,6 @@ def main(argv=None) -> int:
         f.write("\n## Programs\n\n")
         f.write(programs_markdown(groups, args.out))
         f.write("\n## Learning curves\n\nEvaluation return, mean ± s.e.m. over seeds, at each evaluation.\n\n")
-        curves = read_curves(groups, args.out)
         f.write(curves_markdown(curves, envs, algos, delays))
     plot_curves(curves, args.out, envs, delays)
     print(f"{'all runs finished' if done else 'runs left: run again to continue'}; "

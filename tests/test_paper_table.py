@@ -12,6 +12,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(
 import paper_table  # noqa: E402
 
 from d2ac_jax import delays  # noqa: E402
+from d2ac_jax.run_log import last_evaluation  # noqa: E402
 
 
 def test_one_program_per_env_and_algorithm():
@@ -76,17 +77,17 @@ def test_a_delay_held_twice_is_read_from_one_directory_only(tmp_path):
         with open(tmp_path / name / "eval.jsonl", "w") as f:
             for d in D:
                 f.write(json.dumps({"env_steps": 100, "delay": d, "seed": 0, "return_mean": value}) + "\n")
-    results = paper_table.collect(groups, str(tmp_path))
+    results = paper_table.collect(paper_table.read_curves(groups, str(tmp_path)))
     assert [results[("hopper", d)]["sac"][0] for d in D[:3]] == [10.0, 10.0, 20.0]
     assert ("hopper", D[3]) not in results
 
 
 def test_bold_within_one_sem_of_best_and_beats_rule():
-    cell = {"d2ac": (100.0, 10.0, 4, 0), "sac": (91.0, 3.0, 4, 0), "dsac": (89.0, 50.0, 4, 0)}
+    cell = {"d2ac": (100.0, 10.0), "sac": (91.0, 3.0), "dsac": (89.0, 50.0)}
     assert paper_table.bold_set(cell) == {"d2ac", "sac"}  # 91 >= 100 - 10 > 89
     # 100 - 91 = 9 < sqrt(10^2 + 3^2) = 10.44: not a clear win.
     assert paper_table.beats(cell) is False
-    cell["sac"] = (80.0, 3.0, 4, 0)
+    cell["sac"] = (80.0, 3.0)
     assert paper_table.beats(cell) is True
     assert paper_table.beats({"d2ac": cell["d2ac"]}) is None
     # The margin table's reading names the method ahead, or neither.
@@ -125,7 +126,10 @@ def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
     summary = paper_table._summary(os.path.join(out, "point_sac"))
     assert f"| point_sac | finished | {summary['env_steps']:,} | {summary['updates']:,} | 4 |" in text
     assert "(cpu) x 1 |" in text  # the device each program ran on
-    finals = {name: paper_table.final_returns(os.path.join(out, name))[1] for name in ("point_d2ac", "point_sac")}
+    finals = {}
+    for name in ("point_d2ac", "point_sac"):  # the last evaluation's returns, read back here
+        for r in last_evaluation(os.path.join(out, name))[1]:
+            finals.setdefault(name, {}).setdefault(r["delay"], []).append(r["return_mean"])
     for name, per_delay in finals.items():
         assert set(per_delay) == {"constant:1", "gamma"} and all(len(v) == 2 for v in per_delay.values())
     m, s = paper_table.mean_sem(finals["point_d2ac"]["gamma"])
@@ -148,9 +152,9 @@ def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
 
 def test_markdown_compares_d2ac_with_every_other_method_present():
     """The check table gives the margin against SAC; a second table does the same for each other method."""
-    results = {("hopper", "gamma"): {"d2ac": (100.0, 3.0, 4, 0), "sac": (90.0, 4.0, 4, 0),
-                                     "bpql": (120.0, 5.0, 4, 0), "dsac": (99.0, 1.0, 4, 0)},
-               ("walker2d", "gamma"): {"sac": (1.0, 1.0, 4, 0)}}
+    results = {("hopper", "gamma"): {"d2ac": (100.0, 3.0), "sac": (90.0, 4.0),
+                                     "bpql": (120.0, 5.0), "dsac": (99.0, 1.0)},
+               ("walker2d", "gamma"): {"sac": (1.0, 1.0)}}
     text = paper_table.markdown(results, ("hopper", "walker2d"), ("d2ac", "dsac", "sac", "bpql"), ("gamma",))
     assert "| hopper | gamma | yes | 100.0 ± 3.0 | 90.0 ± 4.0 | 10.0 | 5.0 |" in text  # sqrt(9 + 16) = 5
     assert "| walker2d | gamma | - | - | 1.0 ± 1.0 | - | - |" in text

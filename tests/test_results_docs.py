@@ -20,36 +20,37 @@ def _without_command(text: str) -> str:
     return "\n".join(line for line in text.splitlines() if not line.startswith("Command:"))
 
 
-def _table_after(text: str, header_start: str) -> list[str]:
-    """The data rows of the first table whose header line starts with ``header_start``."""
-    lines = text.splitlines()
-    i = next(k for k, line in enumerate(lines) if line.startswith(header_start))
+def _rows_below(lines: list[str], header: int) -> list[str]:
+    """The data rows of the table whose header is ``lines[header]``."""
     rows = []
-    for line in lines[i + 2:]:  # past the header and its |---| line
+    for line in lines[header + 2:]:  # past the header and its |---| line
         if not line.startswith("|"):
             break
         rows.append(line)
     return rows
 
 
+def _table_after(text: str, header_start: str) -> list[str]:
+    """The data rows of the first table whose header line starts with ``header_start``."""
+    lines = text.splitlines()
+    return _rows_below(lines, next(k for k, line in enumerate(lines) if line.startswith(header_start)))
+
+
 def _curve_tables(text: str) -> dict[str, list[str]]:
     """``{"hopper, d2ac": rows}`` for every 'Env, Method (note):' line followed by a curve table."""
     lines = text.splitlines()
-    out = {}
-    for k, line in enumerate(lines[:-2]):
-        if line.endswith(":") and lines[k + 2].startswith("| env steps |"):
-            title = re.sub(r" \(.*\)", "", line[:-1]).lower()
-            out[title] = _table_after("\n".join(lines[k + 2:]), "| env steps |")
-    return out
+    return {re.sub(r" \(.*\)", "", line[:-1]).lower(): _rows_below(lines, k + 2)
+            for k, line in enumerate(lines[:-2]) if line.endswith(":") and lines[k + 2].startswith("| env steps |")}
 
 
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory):
-    """results/paper/RESULTS.md as paper_table writes it now, from a copy of the run directories."""
+    """results/paper/RESULTS.md as paper_table writes it now, from a copy of the run directories
+    (without their TensorBoard logs, which the table does not read)."""
     out = tmp_path_factory.mktemp("paper")
     for name in os.listdir(RESULTS):
         if os.path.isdir(os.path.join(RESULTS, name)):
-            shutil.copytree(os.path.join(RESULTS, name), out / name)
+            shutil.copytree(os.path.join(RESULTS, name), out / name, ignore=shutil.ignore_patterns("tb"))
     code = paper_table.main(["--out", str(out), "--table-only"])
     assert code in (0, 3)  # 3: some programs have not run yet
     with open(out / "RESULTS.md") as f:
