@@ -61,7 +61,6 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
 from d2ac_jax import delays as delays_lib  # noqa: E402
-from d2ac_jax.evaluation import mean_and_sem as mean_sem  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
 from d2ac_jax.run_log import read_jsonl  # noqa: E402
 

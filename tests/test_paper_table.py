@@ -12,6 +12,7 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(
 import paper_table  # noqa: E402
 
 from d2ac_jax import delays  # noqa: E402
+from d2ac_jax.evaluation import mean_and_sem  # noqa: E402
 from d2ac_jax.run_log import last_evaluation  # noqa: E402
 
 
@@ -96,7 +97,7 @@ def test_bold_within_one_sem_of_best_and_beats_rule():
     assert paper_table.reading(cell, "d2ac", "sac") == "D2AC ahead"
     assert paper_table.reading(cell, "sac", "d2ac") == "D2AC ahead"
     assert paper_table.reading(cell, "d2ac", "bpql") == "-"
-    m, s = paper_table.mean_sem([1.0, 2.0, 4.0])
+    m, s = mean_and_sem([1.0, 2.0, 4.0])
     assert m == pytest.approx(7 / 3) and s == pytest.approx(np.std([1, 2, 4], ddof=1) / math.sqrt(3))
 
 
@@ -132,7 +133,7 @@ def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
             finals.setdefault(name, {}).setdefault(r["delay"], []).append(r["return_mean"])
     for name, per_delay in finals.items():
         assert set(per_delay) == {"constant:1", "gamma"} and all(len(v) == 2 for v in per_delay.values())
-    m, s = paper_table.mean_sem(finals["point_d2ac"]["gamma"])
+    m, s = mean_and_sem(finals["point_d2ac"]["gamma"])
     assert f"{m:.1f} ± {s:.1f}" in text
     assert os.path.getsize(os.path.join(out, "curves_point_gamma.png")) > 0
     # The learning-curve table: one row per evaluation, the seeds' mean ± s.e.m. per delay (read back here).
@@ -143,7 +144,7 @@ def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
         at = {d: [r["return_mean"] for r in rows if r["env_steps"] == step and r["delay"] == d]
               for d in ("constant:1", "gamma")}
         upd = next(r["updates"] for r in rows if r["env_steps"] == step)
-        cells = " | ".join("{:.0f} ± {:.0f}".format(*paper_table.mean_sem(at[d])) for d in ("constant:1", "gamma"))
+        cells = " | ".join("{:.0f} ± {:.0f}".format(*mean_and_sem(at[d])) for d in ("constant:1", "gamma"))
         assert f"| {step:,} | {upd:,} | {cells} |" in table
     assert len(steps) >= 2
     # Finished runs are skipped: a third call trains nothing and still succeeds.
