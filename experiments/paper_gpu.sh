@@ -9,7 +9,8 @@
 # copied there, so finished programs are skipped and a part already made keeps its delays. After:
 # the run directories it wrote to go, without checkpoints/, into OUT/paper_runs.tgz (unpack with
 # `tar xzf OUT/paper_runs.tgz -C results/paper`); its log is OUT/paper_table.log, and
-# OUT/device.txt names the card, the driver and the JAX version. RUNS keeps the checkpoints, so
+# OUT/device.txt names the card's memory and driver and the JAX version (each summary.json names
+# the device and JAX version its program ran on). RUNS keeps the checkpoints, so
 # the same command on the same machine resumes a program that its time limit stopped.
 # The exit code is paper_table.py's: 0 when every selected run has finished, 3 when some are left.
 set -uo pipefail
@@ -37,7 +38,8 @@ for d in "$FROM"/*/; do
 done
 
 { date -u; command -v nvidia-smi >/dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv
-  "$PY" -c 'import jax; print("jax", jax.__version__, jax.devices())'; } > "$OUT/device.txt" 2>&1
+  # The version from the package metadata: importing jax here would start CUDA once more for nothing.
+  "$PY" -c 'from importlib.metadata import version; print("jax", version("jax"))'; } > "$OUT/device.txt" 2>&1
 
 stamp=$(mktemp)
 sleep 1  # mtimes have whole-second resolution on some filesystems
@@ -48,6 +50,7 @@ echo "paper_table.py exit code $rc, $(date -u)" >> "$OUT/paper_table.log"
 
 changed=()
 for d in "$RUNS"/*/; do
+  [ -d "$d" ] || continue
   d=${d%/}
   [ -n "$(find "$d" -newer "$stamp" -type f -not -path '*/checkpoints/*' -print -quit)" ] && changed+=("$(basename "$d")")
 done
