@@ -41,20 +41,16 @@ done
   # The version from the package metadata: importing jax here would start CUDA once more for nothing.
   "$PY" -c 'from importlib.metadata import version; print("jax", version("jax"))'; } > "$OUT/device.txt" 2>&1
 
-stamp=$(mktemp)
-sleep 1  # mtimes have whole-second resolution on some filesystems
 "$PY" experiments/paper_table.py --out "$RUNS" --time-limit "$LIMIT" --min-left "$MINLEFT" "$@" "${train_flags[@]}" \
   > "$OUT/paper_table.log" 2>&1
 rc=$?
 echo "paper_table.py exit code $rc, $(date -u)" >> "$OUT/paper_table.log"
 
+# paper_table.py announces each program it starts or resumes with a line "== NAME: ARGS".
 changed=()
-for d in "$RUNS"/*/; do
-  [ -d "$d" ] || continue
-  d=${d%/}
-  [ -n "$(find "$d" -newer "$stamp" -type f -not -path '*/checkpoints/*' -print -quit)" ] && changed+=("$(basename "$d")")
-done
-rm -f "$stamp"
+while read -r name; do
+  [ -d "$RUNS/$name" ] && changed+=("$name")
+done < <(sed -n 's/^== \([^:]*\): .*/\1/p' "$OUT/paper_table.log")
 if [ ${#changed[@]} -gt 0 ]; then
   tar czf "$OUT/paper_runs.tgz" -C "$RUNS" --exclude=checkpoints "${changed[@]}"
   echo "packed into $OUT/paper_runs.tgz: ${changed[*]}" >> "$OUT/paper_table.log"
