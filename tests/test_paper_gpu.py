@@ -1,6 +1,7 @@
 """experiments/paper_gpu.sh: the wrapper of one GPU command of the paper's comparisons."""
 
 import os
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -22,14 +23,18 @@ def test_seeds_runs_from_results_and_starts_nothing_it_cannot_finish(tmp_path):
     runs = tmp_path / "runs"
     (runs / "walker2d_sac").mkdir(parents=True)  # a directory already there is kept as it is
     (runs / "walker2d_sac" / "mine").write_text("x")
-    proc = _run(tmp_path, ["--envs", "walker2d", "--algos", "dsac"], LIMIT="30", MINLEFT="480", FROM=PAPER)
+    # The committed run directories but walker2d x dsac's, so that one program is left to start.
+    source = tmp_path / "from"
+    committed = sorted(d for d in os.listdir(PAPER) if os.path.isdir(os.path.join(PAPER, d)) and d != "walker2d_dsac")
+    for name in committed:
+        shutil.copytree(os.path.join(PAPER, name), source / name)
+    proc = _run(tmp_path, ["--envs", "walker2d", "--algos", "dsac"], LIMIT="30", MINLEFT="480", FROM=str(source))
     assert proc.returncode == 3, proc.stdout + proc.stderr  # walker2d x dsac is left: 30 s < 480 s
-    committed = sorted(d for d in os.listdir(PAPER) if os.path.isdir(os.path.join(PAPER, d)))
     assert committed and set(committed) <= set(os.listdir(runs))
     assert sorted(os.listdir(runs / "walker2d_sac")) == ["mine"]
     for name in committed:
         if name != "walker2d_sac":
-            assert sorted(os.listdir(runs / name)) == sorted(os.listdir(os.path.join(PAPER, name)))
+            assert sorted(os.listdir(runs / name)) == sorted(os.listdir(source / name))
     assert not os.path.exists(runs / "walker2d_dsac")
     out = tmp_path / "out"
     assert not (out / "paper_runs.tgz").exists()
