@@ -23,6 +23,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 # CPU only, slow tests skipped (pass ARGS=--runslow to include them; TEST_WORKERS=0 runs in this process).
+# Tests compile at LLVM optimisation level 0 (tests/conftest.py says why); D2AC_TEST_XLA_OPT=default lifts that.
 test: $(STAMP)
 	JAX_PLATFORMS=$${JAX_PLATFORMS:-cpu} $(PYTEST) $(ARGS)
 

@@ -61,8 +61,10 @@ def cache_dir(tmp_path_factory):
     cc.reset_cache()
 
 
-def sub_env(cache_dir, **extra):
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+def sub_env(cache_dir, xla_flags="", **extra):
+    """This process's environment for a CLI subprocess; ``xla_flags`` adds to the suite's XLA_FLAGS."""
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {xla_flags}".strip()
     env.update(JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=cache_dir, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
                JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0", PYTHONUNBUFFERED="1", **extra)
     return env
@@ -601,7 +603,7 @@ def test_seeds_sharded_over_two_devices(cache_dir, straight, tmp_path):
     for args in ([*map(str, TINY), "--seeds", "2", "--total-steps", str(HALF), "--out", out],
                  ["--resume", out, "--total-steps", str(N), *ALONG]):
         p = subprocess.run([sys.executable, "-m", "d2ac_jax.train", *args, *NO_TB],
-                           cwd=REPO, env=sub_env(cache_dir, XLA_FLAGS="--xla_force_host_platform_device_count=2"),
+                           cwd=REPO, env=sub_env(cache_dir, xla_flags="--xla_force_host_platform_device_count=2"),
                            capture_output=True, text=True, timeout=400)
         assert p.returncode == 0, p.stderr
         assert "2 seed(s) x 4 envs on 2 cpu device(s)" in p.stderr
@@ -776,9 +778,14 @@ def test_eval_slots_are_the_evaluations_that_can_overlap(overrides, slots):
 
 
 def test_quickstart_trains(tmp_path):
+    """What `make train` runs, in its own process and at XLA's default optimisation (tests/conftest.py
+    lowers it for the suite's tiny programs; this one trains 40,000 env steps, where run time counts)."""
     out = str(tmp_path / "run")
-    rc, err = cli(["--config", QUICKSTART, "--out", out, "--no-tensorboard"])
-    assert rc == 0, err
+    env = dict(os.environ, XLA_FLAGS=" ".join(f for f in os.environ.get("XLA_FLAGS", "").split()
+                                                if not f.startswith("--xla_backend_optimization_level")))
+    p = subprocess.run([sys.executable, "-m", "d2ac_jax.train", "--config", QUICKSTART, "--out", out,
+                        "--no-tensorboard"], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
     s = summary(out)
     assert s["finished"] is True and s["env_steps"] >= 40000
     rows = read_jsonl(os.path.join(out, "eval.jsonl"))
