@@ -3,12 +3,15 @@ import os
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 
 # The suite's programs are tiny, so LLVM's optimisation passes cost more than they save: at
-# level 0 the CPU compiles of tests/test_trainer_schedule.py took 29 % less CPU time (78 s
-# against 109 s). XLA's own HLO passes (fusion, layout) still run. D2AC_TEST_XLA_OPT=default
-# tests what the trainer compiles by default; subprocesses inherit the choice.
+# level 0, tests/test_trainer_schedule.py took 29 % less CPU time (78 s against 109 s; wall
+# time 63 s against 76 s), and the whole suite 17.6 against 24.8 min. XLA's own HLO passes
+# (fusion, layout) still run. D2AC_TEST_XLA_OPT=default
+# tests what the trainer compiles by default, and a level already in XLA_FLAGS is kept;
+# subprocesses inherit the choice.
 TEST_XLA_FLAG = "--xla_backend_optimization_level=0"
-if os.environ.get("D2AC_TEST_XLA_OPT", "0") != "default" and TEST_XLA_FLAG not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {TEST_XLA_FLAG}".strip()
+_flags = os.environ.get("XLA_FLAGS", "")
+if os.environ.get("D2AC_TEST_XLA_OPT", "0") != "default" and "--xla_backend_optimization_level" not in _flags:
+    os.environ["XLA_FLAGS"] = f"{_flags} {TEST_XLA_FLAG}".strip()
 
 import pytest
 
