@@ -5,13 +5,12 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # The suite's programs are tiny, so LLVM's optimisation passes cost more than they save: at
 # level 0, tests/test_trainer_schedule.py took 29 % less CPU time (78 s against 109 s; wall
 # time 63 s against 76 s), and the whole suite 17.6 against 24.8 min. XLA's own HLO passes
-# (fusion, layout) still run. D2AC_TEST_XLA_OPT=default
-# tests what the trainer compiles by default, and a level already in XLA_FLAGS is kept;
-# subprocesses inherit the choice.
-TEST_XLA_FLAG = "--xla_backend_optimization_level=0"
-_flags = os.environ.get("XLA_FLAGS", "")
-if os.environ.get("D2AC_TEST_XLA_OPT", "0") != "default" and "--xla_backend_optimization_level" not in _flags:
-    os.environ["XLA_FLAGS"] = f"{_flags} {TEST_XLA_FLAG}".strip()
+# (fusion, layout) still run. D2AC_TEST_XLA_OPT=default tests what the trainer compiles by
+# default, and a level already in XLA_FLAGS is kept; subprocesses inherit the choice.
+XLA_FLAGS_AS_FOUND = os.environ.get("XLA_FLAGS", "")
+if (os.environ.get("D2AC_TEST_XLA_OPT", "0") != "default"
+        and "--xla_backend_optimization_level" not in XLA_FLAGS_AS_FOUND):
+    os.environ["XLA_FLAGS"] = f"{XLA_FLAGS_AS_FOUND} --xla_backend_optimization_level=0".strip()
 
 import pytest
 
@@ -27,3 +26,10 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture
+def default_compile_env():
+    """This process's environment with XLA_FLAGS as the suite found them: for a subprocess
+    that should compile as `make train` does, without the suite's optimisation level."""
+    return dict(os.environ, XLA_FLAGS=XLA_FLAGS_AS_FOUND)

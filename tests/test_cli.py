@@ -777,14 +777,13 @@ def test_eval_slots_are_the_evaluations_that_can_overlap(overrides, slots):
     assert Schedule.of(cfg).eval_slots(cfg, horizon) == slots
 
 
-def test_quickstart_trains(tmp_path):
+def test_quickstart_trains(tmp_path, default_compile_env):
     """What `make train` runs, in its own process and at XLA's default optimisation (tests/conftest.py
     lowers it for the suite's tiny programs; this one trains 40,000 env steps, where run time counts)."""
     out = str(tmp_path / "run")
-    env = dict(os.environ, XLA_FLAGS=" ".join(f for f in os.environ.get("XLA_FLAGS", "").split()
-                                                if not f.startswith("--xla_backend_optimization_level")))
     p = subprocess.run([sys.executable, "-m", "d2ac_jax.train", "--config", QUICKSTART, "--out", out,
-                        "--no-tensorboard"], cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+                        "--no-tensorboard"], cwd=REPO, env=default_compile_env, capture_output=True, text=True,
+                       timeout=600)
     assert p.returncode == 0, p.stderr
     s = summary(out)
     assert s["finished"] is True and s["env_steps"] >= 40000
