@@ -57,6 +57,13 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
 
 
 TARGET_DTYPES = ("float32", "bfloat16")
+# Where the SDR target's mixture weights come from (sdr.py): the delay's pmf as the paper
+# ("send"), the law of the row at which a_t's consequence arrives ("arrival"), or that row
+# itself, read from time-stamped observations after the fact ("hindsight").
+SDR_LAWS = ("send", "arrival", "hindsight")
+# A window whose action's consequence cannot arrive before the episode ends: target on k = 0
+# ("fallback", the official code) or left out of the critic loss ("drop", as BPQL's windows).
+SDR_UNAPPLIED = ("fallback", "drop")
 
 
 def history_lengths(spec: AlgorithmSpec, total_delay: delays_lib.DelayDistribution) -> tuple[int, int]:
@@ -90,6 +97,8 @@ class LearnerConfig:
     # observations): "float32", or "bfloat16" to halve its activation traffic. A speed knob
     # that changes the targets' rounding (about 3 significant digits); parameters stay float32.
     target_dtype: str = "float32"
+    sdr_law: str = "send"
+    sdr_unapplied: str = "fallback"
 
     def _validate_learner(self):
         if self.algo not in ALGORITHMS:
@@ -100,6 +109,11 @@ class LearnerConfig:
             raise ConfigError(f"activation: unknown {self.activation!r}; choose one of {', '.join(ACTIVATIONS)}")
         if self.target_dtype not in TARGET_DTYPES:
             raise ConfigError(f"target_dtype: unknown {self.target_dtype!r}; choose one of {', '.join(TARGET_DTYPES)}")
+        if self.sdr_law not in SDR_LAWS:
+            raise ConfigError(f"sdr_law: unknown {self.sdr_law!r}; choose one of {', '.join(SDR_LAWS)}")
+        if self.sdr_unapplied not in SDR_UNAPPLIED:
+            raise ConfigError(f"sdr_unapplied: unknown {self.sdr_unapplied!r}; "
+                              f"choose one of {', '.join(SDR_UNAPPLIED)}")
         _positive(self, "critic_lr", "policy_lr", "alpha_lr", "policy_delay", "td_bound", "target_noise_clip")
         _non_negative(self, "loss_stabiliser")
         if not self.hidden or any(h < 1 for h in self.hidden):
@@ -264,12 +278,17 @@ class TrainConfig(LearnerConfig):
     def target_pmf(self):
         """The pmf the learner mixes targets with, length ``window``.
 
-        SDR: the total delay's pmf. BPQL's aligned critic: one-hot at its
+        SDR: the total delay's pmf (``sdr_law: send``; ``hindsight`` keeps it
+        but weighs by the true row), or the arrival law of a_t's consequence
+        (``arrival``, :func:`d2ac_jax.delays.arrival`). BPQL's aligned critic: one-hot at its
         look-ahead d = window - 1 (so a sweep padded to a longer window keeps
         each run's own d as data). Otherwise one-hot at 0.
         """
         spec = ALGORITHMS[self.algo]
         if spec.sdr:
+            if self.sdr_law == "arrival":
+                law = delays_lib.arrival(self.obs_delay, self.action_delay)
+                return law.padded(self.window)
             return self.total_delay.pmf
         if spec.aligned_critic:
             return [0.0] * (self.window - 1) + [1.0]
@@ -391,11 +410,14 @@ def load_yaml(path: str, base: TrainConfig | None = None) -> TrainConfig:
 
     try:
         with open(path) as f:
-            values = _yaml_load(f) or {}
+            values = _yaml_load(f)
     except OSError as e:
         raise ConfigError(f"cannot read config file {path!r}: {e.strerror}") from None
     except yaml.YAMLError as e:
         raise ConfigError(f"{path}: not valid YAML: {' '.join(str(e).split())}") from None
+    if values is None:  # an empty or all-comment file: most likely not the file meant
+        raise ConfigError(f"{path}: the config file is empty (no config keys); give a YAML mapping of keys, "
+                          "e.g. 'env: hopper', or leave --config out for the defaults")
     if not isinstance(values, dict):
         raise ConfigError(f"{path}: expected a mapping of config keys, got {type(values).__name__}")
     try:

@@ -38,6 +38,7 @@ __all__ = [
     "from_samples",
     "constant",
     "joint",
+    "arrival",
     "sample_delays",
     "joint_max_delay",
     "mask_history",
@@ -120,8 +121,7 @@ class DelayDistribution:
         With i.i.d. delays and the newest-arrived rule, P(age > a) is
         prod_{s=0..a} (1 - F(s)), which is not the pmf itself.
         """
-        survival = np.cumprod(1.0 - self.cdf)
-        return float(np.sum(survival))
+        return float(np.sum(_newest_survival(self.pmf)))
 
     def __eq__(self, other) -> bool:
         return isinstance(other, DelayDistribution) and np.array_equal(self.pmf, other.pmf)
@@ -260,6 +260,46 @@ def joint(a: DelayDistribution, b: DelayDistribution) -> DelayDistribution:
     return DelayDistribution(np.convolve(a.pmf, b.pmf), f"{a.name}+{b.name}")
 
 
+def _newest_survival(pmf: np.ndarray) -> np.ndarray:
+    """``S[a] = prod_{s=0..a} (1 - F(s))``, ``[len(pmf)]``: no message sent at or after step 0
+    of an i.i.d. stream has arrived by step ``a`` (message ``i`` arrives at ``i + d_i``)."""
+    return np.cumprod(np.clip(1.0 - np.cumsum(pmf), 0.0, 1.0))
+
+
+def _first_arrival(pmf: np.ndarray) -> np.ndarray:
+    """The pmf of ``min_{i >= 0} (i + d_i)`` for i.i.d. ``d_i ~ pmf``: when the first of a stream arrives."""
+    survival = _newest_survival(pmf)
+    return -np.diff(np.concatenate([[1.0], survival]))
+
+
+def arrival(obs_delay: str | DelayDistribution,
+            action_delay: str | DelayDistribution | None = None) -> DelayDistribution:
+    """The law of the buffer-row offset ``k`` at which the consequence of ``a_t`` first reaches the agent.
+
+    Semantics of :class:`d2ac_jax.envs.DelayedEnv` (each message its own
+    i.i.d. delay, the env applies the newest-sent action that has arrived, the
+    agent shows the newest-produced observation that has arrived). Row ``t + k``
+    is the first whose next observation was produced after ``a_t`` *or a newer
+    action* was applied (``a_t`` can be overtaken and never applied):
+
+    - action side: ``U - t = min_{i>=0} (i + d^a_{t+i})`` env steps until the
+      env applies ``a_t`` or a newer action;
+    - observation side: ``min_{i>=0} (i + d^o_{U+1+i})`` more steps until an
+      observation produced after that arrives;
+
+    each with ``P(. > a) = prod_{s=0..a} (1 - F(s))``, and ``k`` their sum
+    (independent, so the pmfs convolve). Conditioned on nothing but the
+    episode going on for ``k`` more steps; support ``0 .. obs max + action max``
+    (the SDR window). A constant delay keeps its pmf; random ones move mass
+    to shorter offsets (uniform 1..13: mean 7.00 sent, 4.21 arrived).
+    """
+    obs = get(obs_delay)
+    act = get(action_delay if action_delay is not None else "none")
+    pmf = np.convolve(_first_arrival(act.pmf), _first_arrival(obs.pmf))
+    name = obs.name if act.name == "none" else f"{obs.name}+{act.name}"
+    return DelayDistribution(np.clip(pmf, 0.0, None), f"arrival:{name}")
+
+
 def get(spec: str | DelayDistribution) -> DelayDistribution:
     """Parses a delay spec string (see the module docstring) into a distribution."""
     if isinstance(spec, DelayDistribution):
@@ -283,18 +323,26 @@ def get(spec: str | DelayDistribution) -> DelayDistribution:
         return constant(k)
     if low.startswith("file:"):
         path = s.split(":", 1)[1].strip()
+        if os.path.isdir(path):
+            raise ValueError(f"bad delay spec {spec!r}: {path!r} is a directory; give a file of delays, "
+                             "one integer per line")
         if not os.path.isfile(path):
             raise ValueError(f"bad delay spec {spec!r}: no such file {path!r}")
         values = []
-        with open(path) as f:
-            for lineno, line in enumerate(f, 1):
-                line = line.strip()
-                if not line or line.startswith("#"):
-                    continue
-                try:
-                    values.append(float(line))
-                except ValueError:
-                    raise ValueError(f"{path}:{lineno}: not a number: {line!r} (one integer delay in steps per line)") from None
+        try:
+            with open(path) as f:
+                for lineno, line in enumerate(f, 1):
+                    line = line.strip()
+                    if not line or line.startswith("#"):
+                        continue
+                    try:
+                        values.append(float(line))
+                    except ValueError:
+                        raise ValueError(f"{path}:{lineno}: not a number: {line!r} "
+                                         "(one integer delay in steps per line)") from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise ValueError(f"bad delay spec {spec!r}: cannot read {path!r}: "
+                             f"{getattr(e, 'strerror', None) or e}") from None
         try:
             return from_samples(values, name=f"file:{os.path.basename(path)}")
         except ValueError as e:

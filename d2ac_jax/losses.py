@@ -23,20 +23,20 @@ def bound_targets(step_targets: jax.Array, mean: jax.Array, td_bound: float) -> 
 
 
 def dsac_critic_loss(mean: jax.Array, std: jax.Array, target: jax.Array, bounded_target: jax.Array,
-                     stabiliser: float = 0.1) -> jax.Array:
+                     stabiliser: float = 0.1, sample_weight: jax.Array | None = None) -> jax.Array:
     """The official DSAC-v1 bounded critic loss.
 
     ``L = mean(-sg(Y - mu) / (s^2 + c) * mu - (sg((sg(mu) - Y_b)^2) - s^2) / (s^3 + c) * sigma)``
     with ``s = sg(max(sigma, 0))`` and ``c`` the stabiliser. Its gradient is
     that of the Gaussian NLL ``log sigma + (Y - mu)^2 / (2 sigma^2)`` with the
     variance terms damped by ``c`` and the std gradient using the bounded
-    target ``Y_b``.
+    target ``Y_b``. ``sample_weight`` ``[batch]`` masks samples out (weighted mean).
     """
     s = sg(jnp.maximum(std, 0.0))
     target, bounded_target = sg(target), sg(bounded_target)
     mean_term = -(target - sg(mean)) / (s**2 + stabiliser) * mean
     std_term = -((sg(mean) - bounded_target) ** 2 - s**2) / (s**3 + stabiliser) * std
-    return jnp.mean(mean_term + std_term)
+    return _mean(mean_term + std_term, sample_weight)
 
 
 def gaussian_nll(mean: jax.Array, std: jax.Array, target: jax.Array) -> jax.Array:

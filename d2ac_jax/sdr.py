@@ -14,6 +14,15 @@ discount ``gamma^k``), with one fix: no weight on steps past an episode end::
     target = sum_k w_k y_k
 
 With ``pmf = [1]`` (no delay) this is the ordinary one-step soft target.
+
+Where the mass comes from (``sdr_law``): ``send``, the total delay's pmf (the
+paper and the official code); ``arrival``, the law of the row at which a_t's
+consequence first reaches the agent (:func:`d2ac_jax.delays.arrival`);
+``hindsight``, all mass on that row itself, read after the fact from each
+row's ``action_lag`` (:func:`hindsight_mass`). A window whose mass all lies
+past the episode end holds an action whose consequence never arrived: its
+target falls back to k = 0 (the paper table's runs), or the window is dropped
+from the critic loss (``sdr_unapplied: drop``, see :func:`mixture_weights`).
 Everything here is for ONE window; vmap over the batch.
 """
 
@@ -22,18 +31,47 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["sdr_weights", "step_targets", "sdr_target"]
+__all__ = ["episode_mask", "mixture_weights", "sdr_weights", "hindsight_mass", "step_targets", "sdr_target"]
+
+
+def episode_mask(episode_ends: jax.Array, dtype=jnp.float32) -> jax.Array:
+    """``valid[k] = prod_{j<k} (1 - end_j)``, ``[K+1]``: 1 while index k is in the window's first episode."""
+    ends = episode_ends.astype(dtype)
+    return jnp.cumprod(jnp.concatenate([jnp.ones((1,), dtype), 1.0 - ends[:-1]]))
+
+
+def mixture_weights(episode_ends: jax.Array, mass: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(weights [K+1], arrived [])``: ``mass`` masked at the first episode end and renormalised.
+
+    ``arrived`` is 1.0 when some mass lies inside the episode, else 0.0 and the
+    weights are all on k = 0 (the fallback).
+    """
+    w = mass * episode_mask(episode_ends, mass.dtype)
+    total = jnp.sum(w)
+    arrived = total > 0
+    fallback = jnp.zeros_like(mass).at[0].set(1.0)
+    weights = jnp.where(arrived, w / jnp.where(arrived, total, 1.0), fallback)
+    return weights, arrived.astype(mass.dtype)
 
 
 def sdr_weights(episode_ends: jax.Array, pmf: jax.Array) -> jax.Array:
     """Mixture weights ``[K+1]`` over the window, masked at the first episode end."""
-    ends = episode_ends.astype(pmf.dtype)
-    # valid[k] = prod_{j<k} (1 - end_j): an exclusive cumulative product.
-    valid = jnp.cumprod(jnp.concatenate([jnp.ones((1,), pmf.dtype), 1.0 - ends[:-1]]))
-    w = pmf * valid
-    total = jnp.sum(w)
-    fallback = jnp.zeros_like(pmf).at[0].set(1.0)
-    return jnp.where(total > 0, w / jnp.where(total > 0, total, 1.0), fallback)
+    return mixture_weights(episode_ends, pmf)[0]
+
+
+def hindsight_mass(action_lag: jax.Array, dtype=jnp.float32) -> jax.Array:
+    """One-hot ``[K+1]`` at the first row whose next observation reflects a_t (or a newer action).
+
+    ``action_lag[k]`` (int) is row ``t + k``'s sent-action index minus the
+    sent index of the newest action its next observation reflects, so that
+    observation reflects a_t iff ``action_lag[k] <= k``. All zeros if no row of
+    the window does (the episode ended first, or a_t's consequence lies past
+    the window, which the env's semantics rule out within an episode).
+    """
+    k = jnp.arange(action_lag.shape[0])
+    hit = action_lag <= k
+    first = jnp.argmax(hit)
+    return jnp.where(jnp.any(hit) & (k == first), 1.0, 0.0).astype(dtype)
 
 
 def step_targets(rewards: jax.Array, terminals: jax.Array, next_values: jax.Array, gamma: float | jax.Array) -> jax.Array:

@@ -84,11 +84,13 @@ class Trainer:
 
 
 def transition_row(env_state: AutoResetState, action: jax.Array, next_state: AutoResetState,
-                   history: bool = False) -> dict:
+                   history: bool = False, action_lag: bool = False) -> dict:
     """What the buffer stores for one vector step; ``next_obs`` is pre-reset.
 
     With ``history`` the row also keeps the last M actions sent before
-    ``action`` (the next history is that shifted by ``action``).
+    ``action`` (the next history is that shifted by ``action``); with
+    ``action_lag`` the env's ``info['action_lag']`` of ``next_obs`` (int32,
+    for the SDR ``hindsight`` target).
     """
     row = {
         "obs": env_state.obs,
@@ -100,6 +102,8 @@ def transition_row(env_state: AutoResetState, action: jax.Array, next_state: Aut
     }
     if history:
         row["history"] = env_state.info["action_history"]
+    if action_lag:
+        row["action_lag"] = next_state.info["action_lag"]
     return row
 
 
@@ -221,6 +225,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         critic_history=max(a.critic_history for a in per_setting))
     agent = make_agent(agent_config)
     augmented = agent_config.history_size > 0
+    stamped = agent_config.spec.sdr and agent_config.sdr_law == "hindsight"  # rows keep action_lag
     if augmented and agent_config.history_size != env.env.history_length:
         raise ValueError(f"the env keeps {env.env.history_length} past actions, the agent needs "
                          f"{agent_config.history_size}")
@@ -259,7 +264,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
                                                   merge_slots(evaluator.action(riders), slots))
                 riders = evaluator.record(riders, split_slots(stepped, slots))
         with jax.named_scope("buffer_insert"):
-            buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env, augmented))
+            buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env, augmented, stamped))
         ret = state.episode_return + next_env.reward
         length = state.episode_length + 1
         done = next_env.done > 0
@@ -275,7 +280,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         agent_key, env_key, warm_key, key = jax.random.split(key, 4)
         env_state = env.reset(env_key, delay_table.obs_pmf[delay_index], delay_table.action_pmf[delay_index],
                               delay_table.history_used[delay_index])
-        example = transition_row(env_state, jnp.zeros((n, env.action_size)), env_state, augmented)
+        example = transition_row(env_state, jnp.zeros((n, env.action_size)), env_state, augmented, stamped)
         state = TrainState(
             agent=agent.init(agent_key, delay_table.target_pmf[delay_index], delay_table.history_used[delay_index]),
             env=env_state,

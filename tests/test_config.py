@@ -86,10 +86,11 @@ def test_bad_files(tmp_path, text, match):
         config_lib.load_yaml(str(path))
 
 
-def test_empty_file_is_the_defaults(tmp_path):
+def test_empty_file_is_an_error(tmp_path):
     empty = tmp_path / "empty.yaml"
-    empty.write_text("")
-    assert config_lib.load_yaml(str(empty)) == TrainConfig()
+    empty.write_text("# only a comment\n")
+    with pytest.raises(config_lib.ConfigError, match="empty"):
+        config_lib.load_yaml(str(empty))
 
 
 @pytest.mark.parametrize("key,value", [

@@ -384,8 +384,8 @@ def test_bad_constant_arg_raises(k):
 def test_missing_file_raises(tmp_path):
     with pytest.raises(ValueError, match="no such file"):
         delays.get(f"file:{tmp_path / 'nope.txt'}")
-    with pytest.raises(ValueError, match="no such file"):
-        delays.get(f"file:{tmp_path}")  # a directory
+    with pytest.raises(ValueError, match="is a directory"):
+        delays.get(f"file:{tmp_path}")
 
 
 @pytest.mark.parametrize("content,match", [

@@ -72,7 +72,7 @@ class Agent:
     act_deterministic: Callable[[Params, jax.Array], jax.Array] = struct.field(pytree_node=False)
 
 
-CRITIC_METRICS = ("critic_loss", "q_mean", "q_std", "target_mean")
+CRITIC_METRICS = ("critic_loss", "q_mean", "q_std", "target_mean", "unapplied")
 ACTOR_METRICS = ("policy_loss", "alpha", "entropy", "alpha_loss")
 
 
@@ -187,17 +187,30 @@ def make_agent(config: AgentConfig) -> Agent:
             mean, std = critic.apply(params, critic_obs, action)
             return losses.mse_critic_loss(mean, target, valid), (mean, std)
 
-        return _apply_critic(state, loss_fn, target, valid)
+        return _apply_critic(state, loss_fn, target, valid, valid)
 
-    def _apply_critic(state, loss_fn, target, valid=None):
+    def _apply_critic(state, loss_fn, target, valid=None, arrived=None):
+        """One critic step; ``valid`` [B] masks ``target_mean``, ``arrived`` [B] (SDR) gives ``unapplied``."""
         with jax.named_scope("critic_grad"):
             (loss, (mean, std)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.critic_params)
             updates, critic_opt = critic_tx.update(grads, state.critic_opt, state.critic_params)
             critic_params = optax.apply_updates(state.critic_params, updates)
         metrics = {"critic_loss": loss, "q_mean": jnp.mean(mean), "q_std": jnp.mean(std),
                    "target_mean": jnp.mean(target) if valid is None
-                   else jnp.sum(target * valid) / jnp.maximum(jnp.sum(valid), 1.0)}
+                   else jnp.sum(target * valid) / jnp.maximum(jnp.sum(valid), 1.0),
+                   "unapplied": 1.0 - jnp.mean(arrived) if arrived is not None else jnp.zeros((), jnp.float32)}
         return state.replace(critic_params=critic_params, critic_opt=critic_opt, step=state.step + 1), metrics
+
+    def target_weights(state: AgentState, batch: Batch) -> tuple[jax.Array, jax.Array]:
+        """SDR mixture weights ``[B, window]`` and whether a_t's consequence arrived in-episode ``[B]``.
+
+        ``send``/``arrival``: ``state.pmf`` (that law, padded); ``hindsight``: the
+        true row, from the batch's ``action_lag`` (``sdr.hindsight_mass``).
+        """
+        if config.sdr_law == "hindsight":
+            mass = jax.vmap(sdr.hindsight_mass)(batch["action_lag"])
+            return jax.vmap(sdr.mixture_weights)(batch["episode_end"], mass)
+        return jax.vmap(sdr.mixture_weights, in_axes=(0, None))(batch["episode_end"], state.pmf)
 
     def critic_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         if spec.aligned_critic:
@@ -229,8 +242,10 @@ def make_agent(config: AgentConfig) -> Agent:
             next_value = (next_return - alpha * next_log_prob).reshape((b, w))
             step_y = jax.vmap(sdr.step_targets, in_axes=(0, 0, 0, None))(
                 batch["reward"], batch["terminal"], next_value, config.gamma)
-            weights = jax.vmap(sdr.sdr_weights, in_axes=(0, None))(batch["episode_end"], state.pmf)
+            weights, arrived = target_weights(state, batch)
             target = jax.lax.stop_gradient(jnp.sum(weights * step_y, axis=1))
+        # sdr_unapplied=drop: windows whose action's consequence cannot have arrived leave the loss.
+        keep = arrived if config.sdr_unapplied == "drop" else None
 
         critic_obs = critic_input(obs, history)
 
@@ -238,12 +253,12 @@ def make_agent(config: AgentConfig) -> Agent:
             mean, std = critic.apply(params, critic_obs, action)
             if spec.distributional:
                 bounded = jnp.sum(weights * losses.bound_targets(step_y, mean[0], config.td_bound), axis=1)
-                loss = losses.dsac_critic_loss(mean[0], std[0], target, bounded, config.loss_stabiliser)
+                loss = losses.dsac_critic_loss(mean[0], std[0], target, bounded, config.loss_stabiliser, keep)
             else:
-                loss = losses.mse_critic_loss(mean, target)
+                loss = losses.mse_critic_loss(mean, target, keep)
             return loss, (mean, std)
 
-        return _apply_critic(state, loss_fn, target)
+        return _apply_critic(state, loss_fn, target, keep, arrived)
 
     def actor_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         """Policy and temperature step on index 0 of the batch's windows, then Polyak targets."""

@@ -46,6 +46,7 @@ class DelayQueues:
     terminated: jax.Array  # [Lo] float32 flags carried with each
     truncated: jax.Array  # [Lo]
     produced: jax.Array  # [Lo] int32 step at which each was sent
+    stamp: jax.Array  # [Lo] int32 sent step of the newest action applied before each was produced (-1: none)
     arrival: jax.Array  # [Lo] int32 step at which each reaches the agent
     actions: jax.Array  # [La, act_dim] actions in flight, slot = sent % La
     action_sent: jax.Array  # [La] int32
@@ -54,6 +55,7 @@ class DelayQueues:
     inner_cum_reward: jax.Array  # [] cumulative reward of the inner env so far
     inner_terminated: jax.Array  # [] flags of the newest produced observation
     inner_truncated: jax.Array  # []
+    inner_stamp: jax.Array  # [] int32 sent step of the newest action the inner env applied (frozen once ended)
     t: jax.Array  # [] int32 agent steps since reset
     key: jax.Array  # PRNG key for the delays
     obs_pmf: jax.Array  # [Lo] the observation delay pmf, zero-padded (data: sweeps vmap over it)
@@ -73,7 +75,10 @@ class DelayedState:
     ``reset``'s ``history_used``) hold zeros, so each run's history is the one
     its own unpadded env would give),
     ``applied_action`` (``[act_dim]`` what the inner env applied at the last
-    step) and ``steps`` (int32 agent steps).
+    step), ``action_lag`` (int32: the step's sent action index ``t`` minus the
+    sent index of the newest action reflected in the observation shown; 0
+    without delay, ``t + 1`` when none is; the SDR ``hindsight`` target reads
+    it) and ``steps`` (int32 agent steps).
     """
 
     inner: State
@@ -216,6 +221,7 @@ class DelayedEnv:
             terminated=jnp.broadcast_to(terminated, (lo,)),
             truncated=jnp.broadcast_to(truncated, (lo,)),
             produced=jnp.zeros((lo,), jnp.int32),
+            stamp=jnp.full((lo,), -1, jnp.int32),
             arrival=jnp.zeros((lo,), jnp.int32),
             actions=jnp.zeros((la, act_dim), jnp.float32),
             action_sent=jnp.full((la,), -1, jnp.int32),
@@ -224,6 +230,7 @@ class DelayedEnv:
             inner_cum_reward=zero_f,
             inner_terminated=terminated,
             inner_truncated=truncated,
+            inner_stamp=jnp.full((), -1, jnp.int32),
             t=zero_i,
             key=key,
             obs_pmf=obs_pmf,
@@ -236,6 +243,7 @@ class DelayedEnv:
             "obs_age": zero_i,
             "action_history": jnp.zeros((self.history_length, act_dim), jnp.float32),
             "applied_action": jnp.zeros((act_dim,), jnp.float32),
+            "action_lag": zero_i,
             "steps": zero_i,
         }
         return DelayedState(
@@ -264,6 +272,7 @@ class DelayedEnv:
         arrived_a = action_arrival <= t
         newest_a = jnp.argmax(jnp.where(arrived_a, action_sent, jnp.iinfo(jnp.int32).min))
         applied = actions[newest_a]
+        applied_sent = action_sent[newest_a]  # -1 while only the initial zeros have arrived
 
         # Inner env: frozen once it has ended.
         ended = jnp.maximum(q.inner_terminated, q.inner_truncated) > 0
@@ -275,6 +284,7 @@ class DelayedEnv:
         inner_terminated = jnp.where(ended, q.inner_terminated, new_terminated)
         inner_truncated = jnp.where(ended, q.inner_truncated, new_truncated)
         inner_cum_reward = q.inner_cum_reward + jnp.where(ended, 0.0, stepped.reward)
+        inner_stamp = jnp.where(ended, q.inner_stamp, applied_sent)
 
         # Observation side: send s_{t+1} (or the terminal one again).
         lo = q.obs.shape[0]
@@ -286,6 +296,7 @@ class DelayedEnv:
         terminated = _write(q.terminated, slot_o, inner_terminated)
         truncated = _write(q.truncated, slot_o, inner_truncated)
         produced = _write(q.produced, slot_o, now)
+        stamp = _write(q.stamp, slot_o, inner_stamp)
         arrival = _write(q.arrival, slot_o, now + d_o)
         arrived_o = arrival <= now
         shown = jnp.argmax(jnp.where(arrived_o, produced, jnp.iinfo(jnp.int32).min))
@@ -304,6 +315,7 @@ class DelayedEnv:
             terminated=terminated,
             truncated=truncated,
             produced=produced,
+            stamp=stamp,
             arrival=arrival,
             actions=actions,
             action_sent=action_sent,
@@ -312,6 +324,7 @@ class DelayedEnv:
             inner_cum_reward=inner_cum_reward,
             inner_terminated=inner_terminated,
             inner_truncated=inner_truncated,
+            inner_stamp=inner_stamp,
             t=now,
             key=key,
             obs_pmf=q.obs_pmf,
@@ -324,6 +337,7 @@ class DelayedEnv:
             "obs_age": now - produced[shown],
             "action_history": history,
             "applied_action": applied,
+            "action_lag": t - stamp[shown],
             "steps": now,
         }
         return DelayedState(

@@ -112,7 +112,8 @@ class TrainingEnv:
         # The reset replaces the queues and physics but not what this step reported.
         fresh = fresh.replace(reward=stepped.reward, done=stepped.done, metrics=stepped.metrics,
                               info={**fresh.info, "terminated": stepped.info["terminated"],
-                                    "truncated": stepped.info["truncated"]})
+                                    "truncated": stepped.info["truncated"],
+                                    "action_lag": stepped.info["action_lag"]})
         done = stepped.done > 0
 
         def where_done(a, b):

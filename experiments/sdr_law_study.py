@@ -1,0 +1,217 @@
+"""Which SDR target law learns best: ``sdr_law`` x ``sdr_unapplied`` x envs x delays x seeds.
+
+    python experiments/sdr_law_study.py --out results/sdr_law --envs hopper \\
+        --variants hindsight/drop,send/drop,arrival/drop,hindsight/fallback,send/fallback
+    python experiments/sdr_law_study.py --out results/sdr_law --table-only
+
+Each (env, law, unapplied-window handling) is ONE training program, its four
+delays x four seeds side by side (``python -m d2ac_jax.train --delays ...``),
+at the configs' wide layout (4096 envs x 204 updates per vector step) for
+2.04e5 updates per run, evaluated every chunk. Finished run directories
+(``OUT/<env>_<law>_<unapplied>``) are skipped and unfinished ones resumed, so
+the script can be run again after a stop. ``--quick`` is a CPU smoke run.
+
+The table (``OUT/RESULTS.md``) gives the final evaluation return, mean +/-
+s.e.m. over seeds, per env, delay and variant, the best within one s.e.m. in
+bold, and each variant's margin over ``send/fallback`` (the paper's target)
+against the combined s.e.m.; ``curves_<env>.png`` has one panel per delay.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+
+from d2ac_jax.config import SDR_LAWS, SDR_UNAPPLIED  # noqa: E402
+from d2ac_jax.evaluation import mean_and_sem  # noqa: E402
+from d2ac_jax.plot import curve  # noqa: E402
+from d2ac_jax.run_log import read_jsonl  # noqa: E402
+
+DELAYS = ("gamma", "uniform", "double_gaussian", "constant:5")
+BASELINE = "send/fallback"
+# 14 warm-up iterations (the SDR window) + 10 chunks of 100 iterations x 4096 env steps.
+WIDE = ["--num-envs", "4096", "--set", "updates_per_step=204", "--set", "log_every=409600",
+        "--total-steps", "4153344", "--eval-every", "400000"]
+QUICK = ["--num-envs", "8", "--set", "updates_per_step=1", "--set", "log_every=400", "--total-steps", "1200",
+         "--eval-every", "400", "--set", "hidden=[16]", "--set", "warmup_steps=100", "--set", "buffer_size=2000",
+         "--set", "batch_size=16", "--set", "episode_length=50", "--set", "eval_episodes=2"]
+
+
+def parse_variants(text: str) -> list[str]:
+    out = []
+    for v in text.split(","):
+        law, _, unapplied = v.strip().partition("/")
+        if law not in SDR_LAWS or unapplied not in SDR_UNAPPLIED:
+            raise SystemExit(f"error: variant {v!r} is not LAW/HANDLING with LAW in {', '.join(SDR_LAWS)} "
+                             f"and HANDLING in {', '.join(SDR_UNAPPLIED)}")
+        out.append(f"{law}/{unapplied}")
+    return out
+
+
+def run_dir(out: str, env: str, variant: str) -> str:
+    return os.path.join(out, f"{env}_{variant.replace('/', '_')}")
+
+
+def finished(directory: str) -> bool:
+    path = os.path.join(directory, "summary.json")
+    return os.path.exists(path) and json.load(open(path)).get("finished", False)
+
+
+def train(out: str, env: str, variant: str, flags: list[str], seeds: int) -> int:
+    directory = run_dir(out, env, variant)
+    if finished(directory):
+        print(f"== {os.path.basename(directory)}: finished, skipped", flush=True)
+        return 0
+    law, unapplied = variant.split("/")
+    if os.path.isdir(os.path.join(directory, "checkpoints")):
+        cmd = ["--resume", directory]
+    else:
+        cmd = ["--env", env, "--delays", ",".join(DELAYS), "--seeds", str(seeds), "--set", f"sdr_law={law}",
+               "--set", f"sdr_unapplied={unapplied}", *flags, "--out", directory]
+    print(f"== {os.path.basename(directory)}: {' '.join(cmd)}", flush=True)
+    return subprocess.call([sys.executable, "-m", "d2ac_jax.train", *cmd])
+
+
+def final_returns(directory: str) -> dict[str, list[float]]:
+    """delay -> the seeds' returns at the last evaluation."""
+    rows = read_jsonl(os.path.join(directory, "eval.jsonl"))
+    last = max(r["env_steps"] for r in rows)
+    out: dict[str, list[float]] = {}
+    for r in rows:
+        if r["env_steps"] == last:
+            out.setdefault(r["delay"], []).append(r["return_mean"])
+    return out
+
+
+def cell(mean: float, sem: float, bold: bool) -> str:
+    text = f"{mean:.1f} ± {sem:.1f}"
+    return f"**{text}**" if bold else text
+
+
+def run_dirs(out: str, env: str, variants: list[str], references: dict[str, str]) -> dict[str, str]:
+    """label -> run directory with an ``eval.jsonl``: the study's variants, then ``env``'s references."""
+    dirs = {v: run_dir(out, env, v) for v in variants}
+    dirs.update({label.split(":", 1)[1]: d for label, d in references.items() if label.split(":", 1)[0] == env})
+    return {v: d for v, d in dirs.items() if os.path.exists(os.path.join(d, "eval.jsonl"))}
+
+
+def table(out: str, envs: list[str], variants: list[str], references: dict[str, str]) -> str:
+    lines = []
+    for env in envs:
+        dirs = run_dirs(out, env, variants, references)
+        have = list(dirs)
+        if not have:
+            continue
+        stats = {v: {d: mean_and_sem(r) for d, r in final_returns(dirs[v]).items()} for v in have}
+        lines += [f"### {env}", "", "| variant (law/unapplied) | " + " | ".join(DELAYS) + " |",
+                  "|---|" + "---|" * len(DELAYS)]
+        for v in have:
+            row = []
+            for d in DELAYS:
+                if d not in stats[v]:
+                    row.append("-")
+                    continue
+                best = max(stats[u][d][0] for u in have if d in stats[u])
+                best_sem = next(stats[u][d][1] for u in have if d in stats[u] and stats[u][d][0] == best)
+                m, s = stats[v][d]
+                row.append(cell(m, s, m >= best - best_sem))
+            steps = json.load(open(os.path.join(dirs[v], "summary.json"))).get("updates", "?")
+            lines.append(f"| {v}{'' if finished(dirs[v]) else f' (unfinished, {steps} updates)'} | "
+                         + " | ".join(row) + " |")
+        base = next((v for v in have if v.startswith(BASELINE)), None)
+        if base is not None:
+            lines += ["", f"Margin over {base} (difference of means / combined s.e.m.; > 1: ahead):", "",
+                      "| variant | " + " | ".join(DELAYS) + " |", "|---|" + "---|" * len(DELAYS)]
+            for v in have:
+                if v == base:
+                    continue
+                row = []
+                for d in DELAYS:
+                    (m, s), (mb, sb) = stats[v].get(d, (math.nan, 0)), stats[base].get(d, (math.nan, 0))
+                    row.append(f"{m - mb:+.0f} ({(m - mb) / max(math.hypot(s, sb), 1e-9):+.1f})")
+                lines.append(f"| {v} | " + " | ".join(row) + " |")
+        lines += ["", f"![learning curves]({f'curves_{env}.png'})", ""]
+    return "\n".join(lines)
+
+
+def figure(out: str, env: str, variants: list[str], references: dict[str, str]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    dirs = run_dirs(out, env, variants, references)
+    have = list(dirs)
+    if not have:
+        return
+    fig, axes = plt.subplots(1, len(DELAYS), figsize=(4 * len(DELAYS), 3.2), sharey=True)
+    for ax, d in zip(axes, DELAYS):
+        for v in have:
+            directory = dirs[v]
+            try:
+                steps, mean, sem, _ = curve(directory, delay=d)
+            except ValueError:
+                continue
+            ax.plot(steps, mean, label=v)
+            ax.fill_between(steps, mean - sem, mean + sem, alpha=0.2)
+        ax.set_title(f"{env}, {d}")
+        ax.set_xlabel("env steps")
+    axes[0].set_ylabel("eval return (mean ± s.e.m.)")
+    axes[-1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, f"curves_{env}.png"), dpi=90)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="results/sdr_law")
+    parser.add_argument("--envs", default="hopper,walker2d")
+    parser.add_argument("--variants", default="hindsight/drop,arrival/drop,send/drop,send/fallback")
+    parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--quick", action="store_true", help="CPU smoke sizes (toy env unless --envs says)")
+    parser.add_argument("--table-only", action="store_true")
+    parser.add_argument("--reference", action="append", default=[], metavar="ENV:LABEL=DIR",
+                        help="a finished run directory of the same delays and seeds to put beside the variants "
+                             "(e.g. the paper table's send/fallback runs); repeatable")
+    parser.add_argument("train_flags", nargs="*", help="after --: flags for d2ac_jax.train instead of the wide layout")
+    args = parser.parse_args(argv)
+    envs = args.envs.split(",")
+    variants = parse_variants(args.variants)
+    references = {}
+    for item in args.reference:
+        label, sep, directory = item.partition("=")
+        if not sep or ":" not in label or not os.path.isfile(os.path.join(directory, "eval.jsonl")):
+            raise SystemExit(f"error: --reference {item!r} is not ENV:LABEL=DIR with DIR/eval.jsonl")
+        references[label] = directory
+    os.makedirs(args.out, exist_ok=True)
+    rc = 0
+    if not args.table_only:
+        flags = args.train_flags or (QUICK if args.quick else WIDE)
+        for env in envs:
+            for v in variants:
+                rc = max(rc, train(args.out, env, v, flags, args.seeds))
+    all_variants = sorted({v for v in variants} | {
+        "/".join(name.split("_", 1)[1].rsplit("_", 1)) for name in os.listdir(args.out)
+        if os.path.isdir(os.path.join(args.out, name)) and name.split("_", 1)[0] in envs})
+    for env in envs:
+        figure(args.out, env, all_variants, references)
+    body = table(args.out, envs, all_variants, references)
+    with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
+        f.write("# SDR target laws: final evaluation return\n\n"
+                "Mean ± s.e.m. over seeds at the last evaluation; bold: within one s.e.m. of the best.\n"
+                + "".join(f"Reference {label}: {d}.\n" for label, d in references.items()) + "\n"
+                + body)
+    print(f"wrote {os.path.join(args.out, 'RESULTS.md')}")
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
