@@ -10,21 +10,29 @@ each step into a temporary directory and renames it when complete, so a crash
 mid-write leaves the previous checkpoint intact; only the last ``keep`` are
 kept. Next to each step, ``d2ac_checksums.json`` records the size and CRC-32
 of every file written, so a damaged checkpoint is refused with a clear message
-before orbax reads it.
+before orbax reads it (:class:`CheckpointCorrupt`). A save that fails (disk
+full, permissions) raises :class:`CheckpointSaveError` and leaves the earlier
+checkpoints as they were: orbax removes old steps only after a save commits,
+and the failed step's own partial files are removed.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
+import logging
 import os
+import re
+import shutil
+import sys
 import zlib
 from typing import Any
 
 import jax
 import orbax.checkpoint as ocp
 
-__all__ = ["CheckpointError", "Checkpointer", "state_signature"]
+__all__ = ["CheckpointCorrupt", "CheckpointError", "CheckpointSaveError", "Checkpointer", "state_signature"]
 
 # 2: the signature hashes key paths (version 1 hashed the treedef's repr, which holds object addresses)
 # 3: the env state keeps each run's history_used (DelayQueues), and BPQL's pmf is one-hot at its d
@@ -35,6 +43,69 @@ _ITEMS = ("state", "meta", "riders")
 
 class CheckpointError(RuntimeError):
     """A checkpoint is missing, corrupt, or does not fit this run."""
+
+
+def _quiet_closed_loop_hook(previous):
+    """``sys.unraisablehook`` that drops asyncio's "Event loop is closed" from a failed save's late writes.
+
+    When one of orbax's writes fails, orbax closes its event loop while tensorstore still has
+    writes in flight; each, completing, calls the loop's ``call_soon_threadsafe`` from C++, which
+    raises, and tensorstore reports it as unraisable: a dozen tracebacks around the one-line report.
+    """
+
+    def hook(unraisable):
+        if isinstance(unraisable.exc_value, RuntimeError) and str(unraisable.exc_value) == "Event loop is closed":
+            return
+        previous(unraisable)
+
+    hook.d2ac_quiet = True
+    return hook
+
+
+class CheckpointCorrupt(CheckpointError):
+    """A checkpoint's files are damaged or unreadable (an older one may still be good)."""
+
+
+class CheckpointSaveError(CheckpointError):
+    """A checkpoint could not be written; ``cause`` says why in a few words."""
+
+    def __init__(self, message: str, cause: str):
+        super().__init__(message)
+        self.cause = cause
+
+
+def _cause(e: BaseException) -> str:
+    """A short reason for ``e``: the OS error's text, where one is inside, else its first line.
+
+    tensorstore reports a failed write as ``ValueError: ... [os_error_code='27']``.
+    """
+    if isinstance(e, OSError) and e.strerror:
+        return e.strerror + (f": {e.filename}" if e.filename else "")
+    code = re.search(r"os_error_code='?(\d+)", str(e))
+    if code:
+        n = int(code.group(1))
+        return f"{os.strerror(n)} ({errno.errorcode.get(n, n)})"
+    first = (str(e).strip().splitlines() or [""])[0]
+    return f"{type(e).__name__}: {first[:200]}" if first else type(e).__name__
+
+
+class _FailedSaveNoise(logging.Filter):
+    """Drops log records about a failed save's temporary files (the failure is reported as one line).
+
+    orbax's writer threads log each failed write with its traceback (logger ``absl``), and asyncio
+    logs, when they are collected, the futures whose errors orbax did not retrieve (``asyncio``).
+    """
+
+    def __init__(self, directory: str):
+        super().__init__()
+        self.marker = os.path.join(directory, "")  # any step's ".orbax-checkpoint-tmp" files under it
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        try:
+            text = record.getMessage()
+        except Exception:
+            return True
+        return not (record.levelno >= logging.ERROR and self.marker in text and "orbax-checkpoint-tmp" in text)
 
 
 def state_signature(state: Any) -> str:
@@ -124,6 +195,7 @@ class Checkpointer:
         self.directory = os.path.abspath(directory)
         options = ocp.CheckpointManagerOptions(max_to_keep=keep, create=True, enable_async_checkpointing=False)
         self._manager = ocp.CheckpointManager(self.directory, options=options)
+        self._noise = _FailedSaveNoise(self.directory)
 
     def steps(self) -> list[int]:
         return list(self._manager.all_steps())
@@ -132,20 +204,77 @@ class Checkpointer:
         return self._manager.latest_step()
 
     def save(self, step: int, state: Any, metadata: dict, riders: Any = None) -> None:
-        """Saves ``state`` (and the evaluation episodes ``riders``, if given) with ``metadata`` at ``step``."""
+        """Saves ``state`` (and the evaluation episodes ``riders``, if given) with ``metadata`` at ``step``.
+
+        Raises :class:`CheckpointSaveError` if the files cannot be written; the
+        step's partial files are removed then and the earlier steps are untouched.
+        """
         meta = {**metadata, "format_version": FORMAT_VERSION, "signature": state_signature(state), "step": step}
         items = {"state": ocp.args.StandardSave(_drop_empty(state))}
         if riders is not None:
             meta["riders_signature"] = state_signature(riders)
             items["riders"] = ocp.args.StandardSave(_drop_empty(riders))
-        self._manager.save(step, args=ocp.args.Composite(**items, meta=ocp.args.JsonSave(meta)), force=True)
-        self._manager.wait_until_finished()
+        step_dir = os.path.join(self.directory, str(step))
+        existed = step in self.steps()
+        loggers = [logging.getLogger(name) for name in ("absl", "asyncio")]
+        for logger in loggers:
+            logger.addFilter(self._noise)
+        hook = sys.unraisablehook
+        if not getattr(hook, "d2ac_quiet", False):
+            sys.unraisablehook = _quiet_closed_loop_hook(hook)
+        try:
+            self._manager.save(step, args=ocp.args.Composite(**items, meta=ocp.args.JsonSave(meta)), force=True)
+            self._manager.wait_until_finished()
+        except Exception as e:  # tensorstore and orbax wrap OS errors in several types
+            if not existed:  # (orbax refuses a step that exists before writing anything)
+                self._remove_partial(step)
+            # The filters and the hook stay: late writes and unretrieved futures report whenever
+            # they end or are collected, up to the process's exit.
+            raise CheckpointSaveError(f"saving checkpoint {step_dir} failed: {_cause(e)}", _cause(e)) from None
+        sys.unraisablehook = hook
+        for logger in loggers:
+            logger.removeFilter(self._noise)
         if jax.process_count() == 1:  # with several hosts, each writes its own files: no one sees them all
-            step_dir = os.path.join(self.directory, str(step))
             tmp = os.path.join(step_dir, CHECKSUM_FILE + ".tmp")
-            with open(tmp, "w") as f:
-                json.dump(_file_checksums(step_dir), f)
-            os.replace(tmp, os.path.join(step_dir, CHECKSUM_FILE))
+            try:
+                with open(tmp, "w") as f:
+                    json.dump(_file_checksums(step_dir), f)
+                os.replace(tmp, os.path.join(step_dir, CHECKSUM_FILE))
+            except OSError as e:
+                # orbax has committed the step whole; without checksums it is still read (unchecked).
+                if os.path.exists(tmp):
+                    os.remove(tmp)
+                raise CheckpointSaveError(f"saving the checksums of checkpoint {step_dir} failed: {_cause(e)}",
+                                          _cause(e)) from None
+
+    def _remove_partial(self, step: int) -> None:
+        """Removes what a failed save of the new step ``step`` left: orbax's temporary directory, or the step."""
+        self._manager.reload()
+        for name in os.listdir(self.directory) if os.path.isdir(self.directory) else ():
+            if name == str(step) or name.startswith(f"{step}.orbax-checkpoint-tmp"):
+                shutil.rmtree(os.path.join(self.directory, name), ignore_errors=True)
+        self._manager.reload()
+
+    def set_aside(self, step: int) -> str:
+        """Moves checkpoint ``step`` out of the steps this directory lists, keeping its files; returns where.
+
+        To ``<directory>_skipped/<step>`` (``-2``, ``-3``, ... if that exists): a resume that skipped a
+        damaged checkpoint would otherwise save its own checkpoint at that step into it, or orbax
+        would delete it as an old one.
+        """
+        target_dir = self.directory + "_skipped"
+        os.makedirs(target_dir, exist_ok=True)
+        target, n = os.path.join(target_dir, str(step)), 1
+        while os.path.exists(target):
+            n += 1
+            target = os.path.join(target_dir, f"{step}-{n}")
+        os.rename(os.path.join(self.directory, str(step)), target)
+        self._manager.reload()
+        return target
+
+    def close(self) -> None:
+        """Ends orbax's background machinery; the Checkpointer is not used afterwards."""
+        self._manager.close()
 
     def verify(self, step: int | None = None) -> None:
         """Raises CheckpointError if a file of the checkpoint changed since it was saved.
@@ -164,13 +293,16 @@ class Checkpointer:
             if not isinstance(want, dict):
                 raise ValueError("not a mapping")
         except (OSError, ValueError) as e:
-            raise CheckpointError(f"checkpoint {step_dir} is corrupt: unreadable {CHECKSUM_FILE} ({e})") from None
-        have = _file_checksums(step_dir)
+            raise CheckpointCorrupt(f"checkpoint {step_dir} is corrupt: unreadable {CHECKSUM_FILE} ({e})") from None
+        try:
+            have = _file_checksums(step_dir)
+        except OSError as e:
+            raise CheckpointCorrupt(f"checkpoint {step_dir} is unreadable: {_cause(e)}") from None
         for rel, (size, crc) in sorted(want.items()):
             if rel not in have:
-                raise CheckpointError(f"checkpoint {step_dir} is corrupt: {rel} is missing")
+                raise CheckpointCorrupt(f"checkpoint {step_dir} is corrupt: {rel} is missing")
             if have[rel] != [size, crc]:
-                raise CheckpointError(f"checkpoint {step_dir} is corrupt: {rel} changed since it was saved "
+                raise CheckpointCorrupt(f"checkpoint {step_dir} is corrupt: {rel} changed since it was saved "
                                       f"({have[rel][0]} bytes, saved {size}; checksum differs)")
 
     def metadata(self, step: int | None = None) -> dict:
@@ -180,7 +312,7 @@ class Checkpointer:
             with open(path) as f:
                 return json.load(f)
         except (OSError, json.JSONDecodeError) as e:
-            raise CheckpointError(f"checkpoint {self.directory}/{step} has no readable metadata ({e}); "
+            raise CheckpointCorrupt(f"checkpoint {self.directory}/{step} has no readable metadata ({e}); "
                                   "it is corrupt or was not written by d2ac-jax") from None
 
     def restore(self, like: Any, step: int | None = None) -> tuple[Any, dict]:
@@ -220,7 +352,7 @@ class Checkpointer:
         try:
             restored = self._manager.restore(step, args=ocp.args.Composite(**{item: ocp.args.StandardRestore(abstract)}))
         except Exception as e:  # orbax raises many types for damaged files
-            raise CheckpointError(f"checkpoint {self.directory}/{step} could not be read: "
+            raise CheckpointCorrupt(f"checkpoint {self.directory}/{step} could not be read: "
                                   f"{type(e).__name__}: {str(e).splitlines()[0][:200]}") from None
         return _uncommitted(_fill_empty(restored[item], like), like)
 

@@ -24,6 +24,11 @@ with, and every method works per slot (``running`` returns ``[S]``).
 On a GPU a vector env step costs about the same for a few more envs, so the
 episodes cost almost nothing there; on a CPU every env costs its share, so
 evaluating between chunks is cheaper.
+
+The host's side, for the command-line trainer: :class:`Evaluations` (between
+chunks) and :class:`EvalRiders` (alongside) decide when a sweep's evaluations
+run and hand back :class:`EvalResult` s; the run loop, the log and the
+checkpoint see only their common interface, never the riding episodes' layout.
 """
 
 from __future__ import annotations
@@ -37,8 +42,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-__all__ = ["EvalEpisodes", "Evaluator", "make_evaluator", "make_evaluate", "mean_and_sem", "merge_slots",
-           "split_slots"]
+__all__ = ["EvalEpisodes", "EvalResult", "EvalRiders", "Evaluations", "Evaluator", "host_evaluations",
+           "make_evaluator", "make_evaluate", "mean_and_sem", "merge_slots", "split_slots"]
 
 
 @struct.dataclass
@@ -178,3 +183,192 @@ def mean_and_sem(returns) -> tuple[float, float]:
     r = np.asarray(returns, dtype=np.float64).reshape(-1)
     sem = float(r.std(ddof=1) / np.sqrt(r.size)) if r.size > 1 else 0.0
     return float(r.mean()), sem
+
+
+# ---------------------------------------------------------------------------------------------- the host's side
+
+@dataclasses.dataclass
+class EvalResult:
+    """One ended evaluation of every run of a sweep (R runs, E episodes each)."""
+
+    env_steps: int  # per run, when its policy was taken
+    updates: int  # per run, when its policy was taken
+    returns: np.ndarray  # [R, E] episode returns in the delayed env
+    undelayed: np.ndarray | None  # [R, E] returns without delays (eval_undelayed), or None
+    wall_time: float | None  # run wall time (s) when the policy was taken; None: when it is logged
+
+
+def _oldest_first(riding: list[dict | None]) -> list[int]:
+    """The busy slots of ``riding`` (per slot, its evaluation or None), oldest evaluation first."""
+    return sorted((i for i, r in enumerate(riding) if r is not None), key=lambda i: riding[i]["env_steps"])
+
+
+def _result(evaluation: dict, returns: np.ndarray) -> EvalResult:
+    """The result of a riding ``evaluation`` (its JSON record) with its ``returns`` [R, E]."""
+    undelayed = None if evaluation["undelayed"] is None else np.asarray(evaluation["undelayed"])
+    return EvalResult(evaluation["env_steps"], evaluation["updates"], returns, undelayed, evaluation["wall_time"])
+
+
+class Evaluations:
+    """A sweep's evaluations run between training chunks; the interface the run loop sees.
+
+    ``rides``: False here, so an evaluation due at a chunk end runs at once (before any save);
+    :class:`EvalRiders` starts it after the saves instead. Calls, in order:
+
+    - ``like(saved)``, ``load(saved, riders)``, ``pending_env_steps()``: a resume's evaluations that
+      were riding at the checkpoint (``saved``: the JSON record ``checkpoint()`` gave, ``riders``
+      the episodes restored into ``like(saved)``), and the env steps they are of;
+    - ``prepare()``, once the chunk program is compiled; ``begin(params)`` before the first chunk;
+    - per chunk, ``run_chunk(run, state)``; ``start(...)``, ``collect(wait)`` at chunk ends;
+    - ``checkpoint()`` at a save: ``(record, riders)`` to keep, ``(None, None)`` if none ride.
+
+    ``start``, ``collect`` and ``begin`` return the evaluations that ended, oldest first, for the
+    caller to log. Every host-device transfer is of ended returns; none happens inside a chunk.
+    """
+
+    rides = False
+
+    def __init__(self, sweep, seed: int, run_keys: jax.Array):
+        """``seed``: the run's base seed; ``run_keys`` [R, 2]: the training keys (for shapes only)."""
+        self.sweep = sweep
+        self._run_keys = run_keys
+        self._seed_keys = sweep.run_keys(seed + 1_000_003)  # [R, 2], apart from every training key
+        self._saved: tuple[dict, object] | None = None
+
+    def keys(self, env_steps: int) -> jax.Array:
+        """[R, 2] the episodes' keys of the evaluation at ``env_steps``: the same alongside or not."""
+        return jax.vmap(lambda k: jax.random.fold_in(k, env_steps))(self._seed_keys)
+
+    def like(self, saved: dict):
+        """Shapes of the riders a checkpoint's ``saved`` record describes (for the restore)."""
+        return self.sweep.abstract_riders(self._run_keys, saved["slots"], saved["episodes"])
+
+    def load(self, saved: dict, riders) -> None:
+        self._saved = (saved, riders)
+
+    def pending_env_steps(self) -> list[int]:
+        """The env steps of the loaded evaluations (made again or taken up, so their old rows go)."""
+        return [e["env_steps"] for e in self._saved[0]["evaluations"] if e is not None] if self._saved else []
+
+    def prepare(self) -> None:
+        pass
+
+    def begin(self, policy_params) -> list[EvalResult]:
+        """Steps the loaded riders alone to their ends (this process does not ride them)."""
+        if self._saved is None:
+            return []
+        saved, riders = self._saved
+        self._saved = None
+        returns = np.asarray(jax.device_get(self.sweep.finish_eval(riders).returns))  # [R, S', E']
+        evaluations = saved["evaluations"]
+        return [_result(evaluations[i], returns[:, i]) for i in _oldest_first(evaluations)]
+
+    def run_chunk(self, run, state):
+        """``run(state)``: the compiled chunk, ``(state, metrics)``."""
+        return run(state)
+
+    def start(self, policy_params, env_steps: int, updates: int, wall_time: float) -> list[EvalResult]:
+        """Evaluates ``policy_params`` ([R] stacked) now; ``wall_time``: unused (taken when logged)."""
+        returns = np.asarray(jax.device_get(self.sweep.evaluate(policy_params, self.keys(env_steps))))
+        return [EvalResult(env_steps, updates, returns, self._undelayed(policy_params, env_steps), None)]
+
+    def collect(self, wait: bool) -> list[EvalResult]:
+        return []
+
+    def checkpoint(self) -> tuple[dict | None, object]:
+        return None, None
+
+    def _undelayed(self, policy_params, env_steps: int) -> np.ndarray | None:
+        if self.sweep.evaluate_undelayed is None:
+            return None
+        return np.asarray(jax.device_get(self.sweep.evaluate_undelayed(policy_params, self.keys(env_steps))))
+
+
+class EvalRiders(Evaluations):
+    """A sweep's evaluations riding along in the chunks, up to ``sweep.eval_slots`` at once.
+
+    Per slot, ``riding`` holds its evaluation's JSON record (env_steps, updates, undelayed,
+    wall_time) or None; ``riders`` are the episodes, leaves ``[R, S, E, ...]``. A slot's result
+    is read once its episodes have all ended (``collect``); a save keeps them riding.
+    """
+
+    rides = True
+
+    def __init__(self, sweep, seed: int, run_keys: jax.Array):
+        super().__init__(sweep, seed, run_keys)
+        self.slots = sweep.eval_slots
+        self.episodes = sweep.trainer.evaluator.episodes
+        self.riders = None
+        self.riding: list[dict | None] = [None] * self.slots
+        self._finish = None
+
+    def prepare(self) -> None:
+        # The program that steps riders alone to their ends (the final evaluation's, a save's)
+        # compiles in the background while the first chunks train, not when first needed.
+        self._finish = self.sweep.compile_finish_eval(self._run_keys)
+
+    def begin(self, policy_params) -> list[EvalResult]:
+        """Takes the loaded riders up if they fit this process's slots; else idle riders, and those end alone."""
+        if self._saved is not None and (self._saved[0]["slots"], self._saved[0]["episodes"]) == (
+                self.slots, self.episodes):
+            saved, self.riders = self._saved
+            self.riding[:] = saved["evaluations"]
+            self._saved = None
+            return []
+        self.riders = self.sweep.idle_riders(policy_params, self._seed_keys)
+        return super().begin(policy_params)
+
+    def run_chunk(self, run, state):
+        """``run(state, riders)``, which donates both; ``(state, metrics)``."""
+        state, self.riders, metrics = run(state, self.riders)
+        return state, metrics
+
+    def start(self, policy_params, env_steps: int, updates: int, wall_time: float) -> list[EvalResult]:
+        """Starts evaluating ``policy_params`` in a free slot; with none free, the oldest ends alone first.
+
+        ``wall_time``: now, before any of that (the first call compiles ``start_eval``).
+        """
+        ended = self._collect(wait=True, which=_oldest_first(self.riding)[:1]) if all(self.riding) else []
+        slot = self.riding.index(None)
+        self.riders = self.sweep.put_eval(self.riders, self.sweep.start_eval(policy_params, self.keys(env_steps)),
+                                          slot)
+        undelayed = self._undelayed(policy_params, env_steps)
+        self.riding[slot] = {"env_steps": env_steps, "updates": updates, "wall_time": wall_time,
+                             "undelayed": None if undelayed is None else undelayed.tolist()}
+        return ended
+
+    def collect(self, wait: bool) -> list[EvalResult]:
+        """The riding evaluations that have ended, oldest first, up to the first still running.
+
+        ``wait``: steps every busy slot alone to its end first.
+        """
+        return self._collect(wait)
+
+    def checkpoint(self) -> tuple[dict | None, object]:
+        if not any(self.riding):
+            return None, None
+        return {"slots": self.slots, "episodes": self.episodes, "evaluations": list(self.riding)}, self.riders
+
+    def _collect(self, wait: bool, which: list[int] | None = None) -> list[EvalResult]:
+        busy = _oldest_first(self.riding)
+        if not busy:
+            return []
+        if wait:  # busy slots exist only after prepare(), so the program is compiling or compiled
+            mask = np.zeros(self.slots, bool)
+            mask[busy if which is None else which] = True
+            self.riders = self._finish.result()[0](self.riders, mask)
+        running = np.asarray(jax.device_get(self.sweep.eval_running(self.riders))).any(axis=0)  # [S]
+        ended, returns = [], None
+        for i in busy:
+            if running[i]:
+                break
+            if returns is None:
+                returns = np.asarray(jax.device_get(self.riders.returns))  # [R, S, E]
+            ended.append(_result(self.riding[i], returns[:, i]))
+            self.riding[i] = None
+        return ended
+
+
+def host_evaluations(sweep, seed: int, run_keys: jax.Array, alongside: bool) -> Evaluations:
+    """:class:`EvalRiders` if ``alongside``, else :class:`Evaluations` (between chunks)."""
+    return (EvalRiders if alongside else Evaluations)(sweep, seed, run_keys)

@@ -106,7 +106,9 @@ def plot_runs(run_dirs: list[str], out: str, metric: str = "return_mean", title:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m d2ac_jax.plot", description=__doc__.splitlines()[0])
+    from d2ac_jax.train import python_command
+
+    p = argparse.ArgumentParser(prog=f"{python_command()} -m d2ac_jax.plot", description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", metavar="RUN_DIR")
     p.add_argument("-o", "--out", help="PNG path (default: RUN_DIR/learning_curves.png of the first run)")
     p.add_argument("--metric", default="return_mean", help="eval.jsonl column to plot")

@@ -32,10 +32,22 @@ def _clean(v):
 
 
 def read_jsonl(path: str) -> list[dict]:
+    """The rows of a JSONL file; a last line cut off mid-row (the process was killed) is left out."""
     if not os.path.exists(path):
         return []
     with open(path) as f:
-        return [json.loads(line) for line in f if line.strip()]
+        lines = f.readlines()
+    rows = []
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            if i == len(lines) - 1 and not line.endswith("\n"):
+                break
+            raise
+    return rows
 
 
 def last_evaluation(run_dir: str) -> tuple[int | None, list[dict]]:

@@ -3,8 +3,9 @@
 Runs ``--seeds`` seeds as one vmapped program in compiled chunks of
 ``log_every`` env steps; between chunks it logs, evaluates, checkpoints and
 watches for NaN, SIGINT/SIGTERM and ``--time-limit``. Exit codes: 0 finished
-(or stopped at ``--time-limit``, resumable), 1 NaN/Inf in the run, 2 bad
-input, 130/143 stopped by SIGINT/SIGTERM after saving a checkpoint.
+(or stopped at ``--time-limit``, resumable), 1 NaN/Inf in the run or a
+checkpoint that could not be saved, 2 bad input, 130/143 stopped by
+SIGINT/SIGTERM (after saving a checkpoint; a second signal: at once, without).
 """
 
 from __future__ import annotations
@@ -15,11 +16,18 @@ import datetime
 import json
 import math
 import os
+import shlex
+import shutil
 import signal
+import socket
 import sys
+import tempfile
+import threading
 import time
+from typing import Callable
 
-EXIT_OK, EXIT_NAN, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_NAN = EXIT_FAILED
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 # Keys that may change when resuming: they do not change the state's shapes or the update.
 RESUMABLE_KEYS = ("total_steps", "eval_every", "eval_episodes", "eval_undelayed", "eval_alongside", "eval_slots",
@@ -36,15 +44,16 @@ class _Parser(argparse.ArgumentParser):
     """argparse with the one-line ``error:`` report (exit 2) the rest of the CLI uses."""
 
     def error(self, message):
-        self.exit(EXIT_BAD_INPUT, f"error: {message} (see python -m d2ac_jax.train --help)\n")
+        self.exit(EXIT_BAD_INPUT, f"error: {message} (see {python_command()} -m d2ac_jax.train --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
-        prog="python -m d2ac_jax.train",
+        prog=f"{python_command()} -m d2ac_jax.train",
         description="Train D2AC or a baseline under random observation/action delays.",
         epilog="Delay specs: none, gamma, uniform, double_gaussian, constant:K, file:PATH. "
-               "Exit codes: 0 done or --time-limit reached, 1 NaN/Inf, 2 bad input, 130/143 interrupted.")
+               "Exit codes: 0 done or --time-limit reached, 1 NaN/Inf or a failed checkpoint save, 2 bad input, "
+               "130/143 interrupted.")
     p.add_argument("--env", help="hopper, walker2d, ant, humanoid, reacher, halfcheetah (or toy: point, counter)")
     p.add_argument("--algo", choices=["d2ac", "dsac", "sac", "sac_sdr", "sac_aug", "bpql"])
     p.add_argument("--delay", help="observation delay spec (the paper's setting); same as --obs-delay")
@@ -113,7 +122,13 @@ def resolve_config(args):
     if path is None and os.path.isfile(os.path.join(REPO_CONFIGS, f"{env}.yaml")):
         path = os.path.join(REPO_CONFIGS, f"{env}.yaml")
     base = config_lib.load_yaml(path) if path else config_lib.TrainConfig()
-    return config_lib.apply_overrides(config_lib.from_dict(flags, base), args.set)
+    cfg = config_lib.apply_overrides(config_lib.from_dict(flags, base), args.set)
+    # On CPUs a GPU layout (configs/*.yaml) the user did not choose becomes a CPU one (layout.py).
+    from d2ac_jax import layout
+    cfg, note = layout.fit_platform(cfg, layout.user_keys(flags, args.set, args.config), base=base)
+    if note:
+        print(note, file=sys.stderr)
+    return cfg
 
 
 def default_out_dir(cfg) -> str:
@@ -161,45 +176,165 @@ class Schedule:
 
 
 class _StopFlag:
-    """First SIGINT/SIGTERM: stop at the end of the chunk; a second SIGINT: stop now."""
+    """SIGINT and SIGTERM: the first stops the run at its next chunk end, the second ends the process now.
 
-    def __init__(self):
-        self.signum = None
-        self._previous = {}
+    Python runs signal handlers in the main thread between bytecodes, so while that thread waits
+    in a chunk or a compilation a handler would run only after it. The C-level handler also writes
+    the signal's number to a wakeup socket (``signal.set_wakeup_fd``), and a watcher thread reading
+    it answers at once: it prints the first signal's line and, on a second, ends the process with
+    ``os._exit`` (no checkpoint, no interpreter shutdown that could trip over threads still
+    compiling or writing). ``eta()``: seconds until the running chunk ends, None if unknown;
+    ``resume_hint``: where a run stopped now would resume from. ``restore``: put the previous
+    handlers back on exit (the command line keeps its own until the process ends).
+    """
+
+    def __init__(self, restore: bool = True):
+        self.signum: int | None = None
+        self.training = False  # False while setting up: the stop comes after the first chunk
+        self.eta: Callable[[], float | None] = lambda: None
+        self.resume_hint = "no checkpoint of this run was saved yet"
+        self._restore = restore
+        self._previous: dict = {}
 
     def __enter__(self):
+        self._read, self._write = socket.socketpair()
+        self._write.setblocking(False)  # (set_wakeup_fd wants it so: a full socket must not block a signal)
+        self._previous_fd = signal.set_wakeup_fd(self._write.fileno(), warn_on_full_buffer=False)
         for s in EXIT_SIGNAL:
-            self._previous[s] = signal.signal(s, self._handle)
+            self._previous[s] = signal.signal(s, self._ignore)
+        threading.Thread(target=self._watch, name="d2ac-signals", daemon=True).start()
         return self
 
     def __exit__(self, *exc):
+        if not self._restore:
+            return
         for s, h in self._previous.items():
             signal.signal(s, h)
+        signal.set_wakeup_fd(self._previous_fd)
+        self._write.send(b"\0")  # ends the watcher; it closes the sockets
 
-    def _handle(self, signum, frame):
-        if self.signum is not None and signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        self.signum = signum
+    @staticmethod
+    def _ignore(signum, frame):
+        pass  # the watcher thread acts; this handler only keeps Python from raising KeyboardInterrupt
+
+    def _watch(self):
+        while True:
+            for signum in self._read.recv(64):
+                if signum == 0:
+                    self._read.close()
+                    self._write.close()
+                    return
+                if signum in EXIT_SIGNAL:
+                    self._on_signal(signum)
+
+    def _on_signal(self, signum: int):
+        name = signal.Signals(signum).name
+        if self.signum is None:
+            self.signum = signum
+            eta = self.eta()
+            if not self.training:
+                when = "after the first chunk (still setting up)"
+            else:
+                when = "after this chunk" + (f" (~{max(1, math.ceil(eta))} s)" if eta is not None else "")
+            _write_stderr(f"{name}: stopping {when}; Ctrl-C again to stop now without saving")
+            return
+        _write_stderr(f"{name} again: stopped now without saving; {self.resume_hint}")
+        os._exit(EXIT_SIGNAL[signum])
+
+
+def _write_stderr(line: str) -> None:
+    """Writes ``line`` to fd 2 at once, past Python's buffers and their locks.
+
+    The main thread may hold those (blocked on a full pipe, say); sys.stderr is line-buffered,
+    so nothing but a partial line can be waiting in it anyway.
+    """
+    os.write(2, (line + "\n").encode())
 
 
 def train(cfg, out_dir: str, resume: bool = False, time_limit: float | None = None, tensorboard: bool = True,
-          console=None) -> int:
-    """Runs (or resumes) a training run in ``out_dir``; returns the exit code."""
-    # The handlers are in place before anything compiles, so a signal that comes
-    # during set-up also stops cleanly (with a checkpoint) after the first chunk.
-    with _StopFlag() as stop:
+          console=None, stop: _StopFlag | None = None) -> int:
+    """Runs (or resumes) a training run in ``out_dir``; returns the exit code.
+
+    ``stop``: signal handling already in place (the command line's); by default this call
+    installs its own for its duration.
+    """
+    if stop is None:
+        with _StopFlag() as own:
+            return train(cfg, out_dir, resume, time_limit, tensorboard, console, own)
+    from rich.console import Console
+
+    console = console or Console(stderr=True, soft_wrap=True)
+    run = _Run(cfg, out_dir, resume, time_limit, tensorboard, console, stop)
+    try:
         try:
-            return _train(cfg, out_dir, resume, time_limit, tensorboard, console, stop)
+            run.set_up()
         except Exception as e:
             if stop.signum is None:
                 raise
-            # A terminal's Ctrl-C or a job scheduler signals the whole process group,
-            # which can kill a compiler subprocess (ptxas) mid-compile: that error is
-            # the signal's doing, not a bug; there is no new state to save yet.
+            # A terminal's Ctrl-C or a job scheduler signals the whole process group, which can
+            # kill a compiler subprocess (ptxas) mid-compile: that error is the signal's doing, not
+            # a bug; there is no new state to save yet.
             name = signal.Signals(stop.signum).name
             print(f"stopped by {name} during set-up or compilation ({type(e).__name__}); "
                   "nothing new to save", file=sys.stderr)
             return EXIT_SIGNAL[stop.signum]
+        return run.finish(run.loop())
+    finally:
+        stop.training, stop.eta = False, (lambda: None)
+        run.close()
+
+
+def python_command() -> str:
+    """This interpreter as a printed command should name it, shell-quoted.
+
+    Its name where PATH finds this very file under it (an activated venv), else its path
+    relative to the working directory when below it, else its absolute path.
+    """
+    exe = sys.executable or "python"
+    name = os.path.basename(exe)
+    found = shutil.which(name)
+    if found and os.path.abspath(found) == os.path.abspath(exe):
+        return shlex.quote(name)
+    rel = os.path.relpath(exe)
+    if not rel.startswith(os.pardir):
+        return shlex.quote(rel if os.sep in rel else os.path.join(os.curdir, rel))
+    return shlex.quote(exe)
+
+
+def _resume_command(out_dir: str) -> str:
+    return f"{python_command()} -m d2ac_jax.train --resume {shlex.quote(out_dir)}"
+
+
+def prepare_out_dir(out_dir: str, create: bool = True) -> None:
+    """Checks that the run directory can hold the run, creating it (``create``); UsageError if not.
+
+    Root passes every permission check, so the test is a write: a file in the directory, or,
+    without ``create`` (``--dry-run``, which makes nothing that stays), a directory made and
+    removed in its nearest existing ancestor.
+    """
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise UsageError(f"run directory {out_dir} exists and is not a directory")
+    if not create:
+        parent = os.path.abspath(out_dir)
+        while not os.path.exists(parent):
+            parent = os.path.dirname(parent)
+        if not os.path.isdir(parent):
+            raise UsageError(f"cannot create run directory {out_dir}: {parent} is not a directory")
+        try:
+            os.rmdir(tempfile.mkdtemp(prefix=".d2ac-write-test-", dir=parent))
+        except OSError as e:
+            raise UsageError(f"cannot create run directory {out_dir}: {e.strerror} ({parent})") from None
+        return
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"cannot create run directory {out_dir}: {e.strerror}") from None
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".d2ac-write-test-", dir=out_dir)
+        os.close(fd)
+        os.remove(probe)
+    except OSError as e:
+        raise UsageError(f"cannot write in run directory {out_dir}: {e.strerror}") from None
 
 
 def latest_checkpoint(out_dir: str) -> int | None:
@@ -207,7 +342,13 @@ def latest_checkpoint(out_dir: str) -> int | None:
     from d2ac_jax.checkpoint import Checkpointer
 
     ckpt_dir = os.path.join(out_dir, "checkpoints")
-    return Checkpointer(ckpt_dir).latest_step() if os.path.isdir(ckpt_dir) else None
+    if not os.path.isdir(ckpt_dir):
+        return None
+    ckpt = Checkpointer(ckpt_dir)
+    try:
+        return ckpt.latest_step()
+    finally:
+        ckpt.close()
 
 
 def check_run_dir(out_dir: str, resume: bool, latest_step: int | None) -> None:
@@ -227,319 +368,373 @@ def check_run_dir(out_dir: str, resume: bool, latest_step: int | None) -> None:
                          "delete the directory and start afresh")
 
 
-def _train(cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboard: bool, console,
-           stop: _StopFlag) -> int:
-    import jax
-    import numpy as np
-    import yaml
-    from rich.console import Console
+class _SaveFailed(Exception):
+    """A checkpoint could not be written: the run stops (its message is the one line said)."""
 
-    from d2ac_jax.checkpoint import Checkpointer
-    from d2ac_jax.evaluation import mean_and_sem
-    from d2ac_jax.run_log import RunLog
-    from d2ac_jax.sweep import make_sweep
-    from d2ac_jax.trainer import make_train
 
-    console = console or Console(stderr=True, soft_wrap=True)
-    started = time.time()
-    sched = Schedule.of(cfg)
-    os.makedirs(out_dir, exist_ok=True)
-    ckpt = Checkpointer(os.path.join(out_dir, "checkpoints"), keep=cfg.keep_checkpoints)
-    latest = ckpt.latest_step()  # read once: nothing is saved before the loop
-    check_run_dir(out_dir, resume, latest)
+class _Run:
+    """One process's part of a training run: set-up, the chunk loop, the end.
 
-    def write_config():
-        with open(os.path.join(out_dir, "config.yaml"), "w") as f:
-            yaml.safe_dump(cfg.to_dict(), f, sort_keys=False)
+    Between chunks everything is on the host side of a few transfers per chunk: the metrics
+    ([R] per name), a finiteness flag [R] and, when evaluations end, their returns. Times in
+    seconds; ``iterations`` counts vector steps after the warm-up (``Schedule``).
+    """
 
-    if not resume:
-        write_config()
-    trainer = make_train(cfg)
-    slots = sched.eval_slots(cfg, trainer.evaluator.horizon)
-    sweep = make_sweep(trainer, cfg.num_seeds, sched.chunk_iterations, eval_slots=slots)
-    keys = sweep.run_keys(cfg.seed)
-    runs = sweep.num_runs
-    device = jax.devices()[0]
-    obs_delays = ", ".join(cfg.delay_sweep) if cfg.delay_sweep else cfg.obs_delay
-    runs_text = (f"{len(cfg.delay_settings)} delay settings x {cfg.num_seeds} seed(s) = {runs} runs"
-                 if cfg.delay_sweep else f"{cfg.num_seeds} seed(s)")
-    console.print(f"[bold]d2ac-jax[/] {cfg.algo} on {cfg.env}, obs delay {obs_delays}, action delay "
-                  f"{cfg.action_delay}; {runs_text} x {cfg.num_envs} envs on {sweep.devices} "
-                  f"{device.platform} device(s) ({device.device_kind}), jax {jax.__version__}")
+    def __init__(self, cfg, out_dir: str, resume: bool, time_limit: float | None, tensorboard: bool, console,
+                 stop: _StopFlag):
+        self.cfg, self.out_dir, self.resume, self.time_limit = cfg, out_dir, resume, time_limit
+        self.tensorboard, self.console, self.stop = tensorboard, console, stop
+        self.started = time.time()
+        self.sched = Schedule.of(cfg)
+        self.progress = {"iterations": 0, "wall_time": 0.0, "next_eval": 0, "next_checkpoint": cfg.checkpoint_every}
+        self.last_eval = {"text": "-"}
+        self.shown_rates = ""  # in the progress bar
+        self.rates_text = ""  # in the evaluation lines printed where there is no bar
+        self.chunk_seconds: float | None = None  # the last chunk's
+        self.chunk_started: float | None = None  # while one runs
+        self.ckpt = None
+        self.log = None
 
-    # Evaluation episodes ride along in the chunk program (evaluation.py), up to `slots`
-    # evaluations at once. A periodic checkpoint keeps those riding; a final one (or a stop's)
-    # waits for them to end, so that a process logs every evaluation it starts.
-    alongside = cfg.eval_alongside if cfg.eval_alongside is not None else device.platform != "cpu"
-    eval_seed_keys = sweep.run_keys(cfg.seed + 1_000_003)
+    # ------------------------------------------------------------------ set-up
 
-    def eval_keys(env_steps: int):
-        return jax.vmap(lambda k: jax.random.fold_in(k, env_steps))(eval_seed_keys)
+    def set_up(self) -> None:
+        """Builds the programs, then restores the run or initialises it; logs and evaluations ready."""
+        import jax
 
-    progress_meta = {"iterations": 0, "wall_time": 0.0, "next_eval": 0, "next_checkpoint": cfg.checkpoint_every}
-    t0 = time.time()
-    saved_riding = None
-    if resume:
-        step = latest
-        state, meta = ckpt.restore(sweep.abstract_state(keys))
-        saved_riding = meta.get("riding")  # the evaluations riding at the save, with their episodes
-        if saved_riding:
-            saved_riders = ckpt.restore_riders(sweep.abstract_riders(keys, saved_riding["slots"],
-                                                                     saved_riding["episodes"]))
-        write_config()  # only now: a refused resume leaves the run's config as it was
-        progress_meta.update(meta["progress"])
-        console.print(f"resumed from env step {step} ({ckpt.directory}/{step}) in {time.time() - t0:.1f} s")
+        from d2ac_jax.checkpoint import Checkpointer
+        from d2ac_jax.evaluation import host_evaluations
+        from d2ac_jax.sweep import make_sweep
+        from d2ac_jax.trainer import make_train
+
+        cfg, sched = self.cfg, self.sched
+        prepare_out_dir(self.out_dir)
+        self.ckpt = Checkpointer(os.path.join(self.out_dir, "checkpoints"), keep=cfg.keep_checkpoints)
+        latest = self.ckpt.latest_step()
+        check_run_dir(self.out_dir, self.resume, latest)
+        if not self.resume:
+            self._write_config()
+        trainer = make_train(cfg)
+        slots = sched.eval_slots(cfg, trainer.evaluator.horizon)
+        self.sweep = make_sweep(trainer, cfg.num_seeds, sched.chunk_iterations, eval_slots=slots)
+        self.keys = self.sweep.run_keys(cfg.seed)
+        self.device = jax.devices()[0]
+        self._print_banner()
+        # Evaluation episodes ride along in the chunk program where env steps are cheap (a GPU),
+        # up to `slots` evaluations at once (evaluation.py).
+        alongside = cfg.eval_alongside if cfg.eval_alongside is not None else self.device.platform != "cpu"
+        self.evals = host_evaluations(self.sweep, cfg.seed, self.keys, alongside)
+        self.saved_at = None  # env steps of this process's last checkpoint (orbax keeps a step's first save)
+        compiled = self._continue(alongside) if self.resume else self._initialise(alongside)
+        self.evals.prepare()
+        self.iterations = self.progress["iterations"]
+        self._open_log()
+        self.console.print(f"compiled a chunk of {sched.chunk_iterations} iterations "
+                           f"({sched.chunk_iterations * cfg.num_envs} env steps, "
+                           f"{sched.updates(sched.chunk_iterations)} updates per seed) {compiled}"
+                           + (f"; evaluation episodes step alongside training, up to {slots} evaluation"
+                              f"{'s' if slots > 1 else ''} at once" if alongside else ""))
+        self.wall_before = self.progress["wall_time"] - (time.time() - self.started)
+        self.stop.training, self.stop.eta = True, self._eta
+
+    def _initialise(self, alongside: bool) -> str:
+        """A fresh run's state and chunk program, built side by side; how long compiling took."""
         t0 = time.time()
-        run = sweep.lower_chunk(keys, alongside).compile()  # the fresh run's program: a cache hit
-        compiled_text = f"in {time.time() - t0:.1f} s"
-    else:
-        state, run, seconds = sweep.init_and_compile(keys, alongside=alongside)
-        console.print(f"initialised and warmed up ({sched.warmup_env_steps} random env steps per seed) "
-                      f"in {seconds['init']:.1f} s")
-        compiled_text = f"in {seconds['compile']:.1f} s, alongside the initialisation ({time.time() - t0:.1f} s for both)"
-    # The program that steps a running evaluation alone to its end (the final one's, a save's)
-    # compiles in the background while the first chunks train, not when it is first needed.
-    finish_eval = sweep.compile_finish_eval(keys) if alongside else None
-    iterations = progress_meta["iterations"]
-    log = RunLog(out_dir, cfg.num_seeds, tensorboard=tensorboard,
-                 purge_step=sched.env_steps(iterations) + 1 if resume else None,
-                 delays=list(cfg.delay_sweep) or None)
-    last_eval = {"text": "-"}
+        self.state, self.run, seconds = self.sweep.init_and_compile(self.keys, alongside=alongside)
+        self.console.print(f"initialised and warmed up ({self.sched.warmup_env_steps} random env steps per seed) "
+                           f"in {seconds['init']:.1f} s")
+        return f"in {seconds['compile']:.1f} s, alongside the initialisation ({time.time() - t0:.1f} s for both)"
 
-    def eval_due() -> bool:
-        return sched.env_steps(iterations) >= progress_meta["next_eval"] + cfg.eval_every
+    def _continue(self, alongside: bool) -> str:
+        """A resumed run's state from its newest good checkpoint, and its chunk program; how long compiling took."""
+        t0 = time.time()
+        self.state, meta, step = self._restore()
+        self.saved_at = step
+        self._write_config()  # only now: a refused resume leaves the run's config as it was
+        self.progress.update(meta["progress"])
+        self.console.print(f"resumed from env step {step} ({self.ckpt.directory}/{step}) in {time.time() - t0:.1f} s")
+        t0 = time.time()
+        self.run = self.sweep.lower_chunk(self.keys, alongside).compile()  # the fresh run's program: a cache hit
+        return f"in {time.time() - t0:.1f} s"
 
-    if resume:
-        # An evaluation due at the checkpoint (a run alongside saves before it starts one) is made
-        # below, and those riding at the save are resumed, so their rows, if a later chunk had
-        # logged them before the process ended, go too.
-        redone = [e["env_steps"] for e in (saved_riding or {}).get("evaluations", []) if e is not None]
-        redone += [sched.env_steps(iterations)] if eval_due() else []
-        log.truncate_after(sched.env_steps(iterations), eval_from=min(redone, default=None))
-        last_eval.update(_last_eval(out_dir))
+    def _print_banner(self) -> None:
+        import jax
 
-    console.print(f"compiled a chunk of {sched.chunk_iterations} iterations "
-                  f"({sched.chunk_iterations * cfg.num_envs} env steps, "
-                  f"{sched.updates(sched.chunk_iterations)} updates per seed) {compiled_text}"
-                  + (f"; evaluation episodes step alongside training, up to {slots} evaluation"
-                     f"{'s' if slots > 1 else ''} at once" if alongside else ""))
+        cfg, runs = self.cfg, self.sweep.num_runs
+        obs_delays = ", ".join(cfg.delay_sweep) if cfg.delay_sweep else cfg.obs_delay
+        runs_text = (f"{len(cfg.delay_settings)} delay settings x {cfg.num_seeds} seed(s) = {runs} runs"
+                     if cfg.delay_sweep else f"{cfg.num_seeds} seed(s)")
+        self.console.print(f"[bold]d2ac-jax[/] {cfg.algo} on {cfg.env}, obs delay {obs_delays}, action delay "
+                           f"{cfg.action_delay}; {runs_text} x {cfg.num_envs} envs on {self.sweep.devices} "
+                           f"{self.device.platform} device(s) ({self.device.device_kind}), jax {jax.__version__}")
 
-    wall_before = progress_meta["wall_time"] - (time.time() - started)
-    saved_at = {"env_steps": latest if resume else None}
+    def _write_config(self) -> None:
+        import yaml
 
-    def wall() -> float:
-        return wall_before + (time.time() - started)
+        with open(os.path.join(self.out_dir, "config.yaml"), "w") as f:
+            yaml.safe_dump(self.cfg.to_dict(), f, sort_keys=False)
 
-    def save(reason: str, wait: bool = True):
-        """Checkpoints the run; ``wait``: ends the riding evaluations and logs them first."""
-        if wait:
-            report(collect_evaluations(wait=True))
-        env_steps = sched.env_steps(iterations)
-        # Already saved (e.g. periodic, then a signal; orbax keeps a step's first save). Evaluations
-        # riding at that save and logged since are made again by a resume from it.
-        if saved_at["env_steps"] == env_steps:
-            return
-        saved_at["env_steps"] = env_steps
-        meta = {"config": cfg.to_dict(), "progress": {**progress_meta, "iterations": iterations,
-                                                      "wall_time": wall()}}
-        if any(riding):
-            meta["riding"] = {"slots": slots, "episodes": cfg.eval_episodes, "evaluations": riding}
-        ckpt.save(env_steps, state, meta, riders=riders["episodes"] if any(riding) else None)
-        console.print(f"checkpoint ({reason}) at env step {env_steps}: {ckpt.directory}/{env_steps}")
+    def _restore(self):
+        """``(state, metadata, step)`` of the newest checkpoint that reads back whole.
 
-    def undelayed_returns(env_steps: int):
-        if sweep.evaluate_undelayed is None:
-            return None
-        return np.asarray(jax.device_get(sweep.evaluate_undelayed(state.agent.policy_params, eval_keys(env_steps))))
-
-    def log_eval(env_steps: int, updates: int, returns: np.ndarray, undelayed: np.ndarray | None,
-                 wall_time: float | None = None) -> str:
-        """Logs an evaluation; ``wall_time``: when its policy was taken (default now)."""
-        mean, sem = np.array([mean_and_sem(r) for r in returns]).T  # per run, over its episodes
-        metrics = {"return_mean": mean, "return_sem": sem}
-        if undelayed is not None:
-            metrics["undelayed_return_mean"] = undelayed.mean(axis=1)
-        log.write("eval", env_steps, updates, wall() if wall_time is None else wall_time, metrics)
-        last_eval.update(_eval_summary(metrics["return_mean"].tolist(), log.labels))
-        return last_eval["text"]
-
-    def evaluate() -> str:
-        """Evaluates the current policy now, between chunks."""
-        env_steps = sched.env_steps(iterations)
-        returns = np.asarray(jax.device_get(sweep.evaluate(state.agent.policy_params, eval_keys(env_steps))))
-        return log_eval(env_steps, sched.updates(iterations), returns, undelayed_returns(env_steps))
-
-    # alongside: the [R, S, E] episodes that ride in every chunk, and per slot the evaluation
-    # running in it, {env_steps, updates, undelayed, wall_time} (JSON, for checkpoints), or None.
-    riders = {"episodes": None}
-    riding: list[dict | None] = [None] * slots
-
-    def start_evaluation():
-        """Starts evaluating the current policy alongside the next chunks (the same episodes as evaluate())."""
-        env_steps, taken = sched.env_steps(iterations), wall()  # taken before start_eval's first-call compile
-        if all(riding):  # every slot busy: the oldest is stepped alone to its end
-            report(collect_evaluations(wait=True, which=_oldest_first(riding)[:1]))
-        slot = riding.index(None)
-        riders["episodes"] = sweep.put_eval(riders["episodes"],
-                                            sweep.start_eval(state.agent.policy_params, eval_keys(env_steps)), slot)
-        undelayed = undelayed_returns(env_steps)
-        riding[slot] = {"env_steps": env_steps, "updates": sched.updates(iterations), "wall_time": taken,
-                        "undelayed": None if undelayed is None else undelayed.tolist()}
-
-    def collect_evaluations(wait: bool, which: list[int] | None = None) -> list[tuple[int, str]]:
-        """Logs, oldest first, the riding evaluations that have ended; stops at the first still running.
-
-        ``wait``: steps the slots ``which`` (default: all busy ones) alone to their ends first.
-        Returns (the env steps it is of, its summary text) per evaluation logged.
+        A damaged one is skipped, with a line saying why, and moved aside with its files kept
+        (``Checkpointer.set_aside``); one that does not fit this run (another config) is refused.
         """
-        busy = _oldest_first(riding)
-        if not busy:
-            return []
-        if wait:  # (only a run alongside has busy slots, so finish_eval is compiling or compiled)
-            mask = np.zeros(slots, bool)
-            mask[busy if which is None else which] = True
-            riders["episodes"] = finish_eval.result()[0](riders["episodes"], mask)
-        running = np.asarray(jax.device_get(sweep.eval_running(riders["episodes"]))).any(axis=0)  # [S]
-        logged, returns = [], None
-        for i in busy:
-            if running[i]:
+        from d2ac_jax.checkpoint import CheckpointCorrupt, CheckpointError
+
+        like = self.sweep.abstract_state(self.keys)
+        skipped = []
+        for step in sorted(self.ckpt.steps(), reverse=True):
+            try:
+                state, meta = self.ckpt.restore(like, step)
+                saved = meta.get("riding")  # the evaluations riding at the save, with their episodes
+                if saved:
+                    self.evals.load(saved, self.ckpt.restore_riders(self.evals.like(saved), step))
                 break
-            if returns is None:
-                returns = np.asarray(jax.device_get(riders["episodes"].returns))  # [R, S, E]
-            logged.append(log_riding(riding[i], returns[:, i]))
-            riding[i] = None
-        return logged
+            except CheckpointCorrupt as e:
+                skipped.append((step, " ".join(str(e).split())))
+        else:  # all left where they are: the damage may be the disk's, not the files'
+            raise CheckpointError(f"--resume {self.out_dir}: no checkpoint reads back whole; the newest: "
+                                  f"{skipped[0][1]}" if skipped else f"no checkpoint in {self.ckpt.directory}")
+        for bad, why in skipped:
+            # Out of the listed steps, files kept: this run would save its own checkpoint at that
+            # step, and orbax would delete it as an old one.
+            self.console.print(f"skipped: {why}; its files are kept in {self.ckpt.set_aside(bad)}")
+        self._set_resume_hint(step)
+        return state, meta, step
 
-    def log_riding(evaluation: dict, returns: np.ndarray) -> tuple[int, str]:
-        """Logs an evaluation that rode along, ``returns`` [R, E]; (its env steps, its summary text)."""
-        undelayed = None if evaluation["undelayed"] is None else np.asarray(evaluation["undelayed"])
-        return evaluation["env_steps"], log_eval(evaluation["env_steps"], evaluation["updates"], returns,
-                                                 undelayed, evaluation["wall_time"])
+    def _open_log(self) -> None:
+        from d2ac_jax.run_log import RunLog
 
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        cfg, sched = self.cfg, self.sched
+        env_steps = sched.env_steps(self.iterations)
+        self.log = RunLog(self.out_dir, cfg.num_seeds, tensorboard=self.tensorboard,
+                          purge_step=env_steps + 1 if self.resume else None, delays=list(cfg.delay_sweep) or None)
+        if self.resume:
+            # Evaluations due at the checkpoint (a run alongside saves before it starts one) and those
+            # riding at the save are made again, so their rows, logged before the process ended, go.
+            redone = self.evals.pending_env_steps() + ([env_steps] if self._eval_due() else [])
+            self.log.truncate_after(env_steps, eval_from=min(redone, default=None))
+            self.last_eval.update(_last_eval(self.out_dir))
 
-    columns = [TextColumn("[progress.description]{task.description}"), BarColumn(),
-               TextColumn("{task.completed:,.0f}/{task.total:,.0f} env steps"),
-               TextColumn("{task.fields[rates]}"), TextColumn("eval {task.fields[eval]}"),
-               TimeElapsedColumn(), TimeRemainingColumn()]
-    code = EXIT_OK
-    with Progress(*columns, console=console, disable=not console.is_terminal) as bar:
-        task = bar.add_task("training", total=sched.env_steps(sched.total_iterations),
-                            completed=sched.env_steps(iterations), rates="", eval="-")
-        shown = {"rates": ""}
+    # ------------------------------------------------------------------ the loop
 
-        def report(evaluations: list[tuple[int, str]]):
-            """Prints the evaluations' lines where no progress bar shows them."""
-            for env_steps, text in evaluations if not console.is_terminal else ():
-                console.print(f"env step {env_steps:,}: eval return {text} over seeds; {shown['rates']}")
+    def loop(self) -> int:
+        """Trains chunk after chunk until the total, a stop, a NaN or a failed save; the exit code."""
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-        # The evaluations riding at the save go on riding; if this process's riders differ in shape
-        # (eval_every, eval_episodes or eval_slots changed), or none ride, they are stepped alone
-        # to their ends now.
-        adopt = bool(saved_riding) and alongside and (saved_riding["slots"], saved_riding["episodes"]) == (
-            slots, cfg.eval_episodes)
-        if adopt:
-            riders["episodes"], riding[:] = saved_riders, saved_riding["evaluations"]
-        elif alongside:
-            riders["episodes"] = sweep.idle_riders(state.agent.policy_params, eval_seed_keys)
-        if saved_riding and not adopt:
-            returns = np.asarray(jax.device_get(sweep.finish_eval(saved_riders).returns))  # [R, S', E']
-            saved = saved_riding["evaluations"]
-            report([log_riding(saved[i], returns[:, i]) for i in _oldest_first(saved)])
-        # The first evaluation; resumed: the one due at the checkpoint, if any.
-        if iterations == 0 and not resume or eval_due():
-            if alongside:
-                start_evaluation()
-            else:
-                report([(sched.env_steps(iterations), evaluate())])
-            progress_meta["next_eval"] = sched.env_steps(iterations)
-        chunk_seconds = 0.0
-        while iterations < sched.total_iterations:
-            t0 = time.time()
-            if alongside:
-                new_state, riders["episodes"], metrics = run(state, riders["episodes"])  # donates both
-            else:
-                new_state, metrics = run(state)
-            metrics = jax.device_get(metrics)
-            finite = np.asarray(jax.device_get(sweep.finite(new_state)))
-            chunk_seconds = time.time() - t0
-            losses_ok = np.all([np.isfinite(metrics[k]) for k in ("critic_loss", "policy_loss")], axis=0)
-            bad = np.flatnonzero(~(finite & losses_ok))
-            if bad.size:
-                first, last = sched.env_steps(iterations), sched.env_steps(iterations + sched.chunk_iterations)
-                names = [" ".join(f"{k} {v}" for k, v in log.labels[i].items()) for i in bad]
-                console.print(f"[red]error:[/] NaN or Inf in the losses or parameters of "
-                              f"{', '.join(names)} (seed(s) {bad.tolist()} of the sweep) "
-                              f"between env steps {first} and {last} (update "
-                              f"{sched.updates(iterations)} to {sched.updates(iterations + sched.chunk_iterations)}); "
-                              f"stopped. " + (f"The last good checkpoint is {ckpt.directory}/{ckpt.latest_step()}"
-                                              if ckpt.latest_step() is not None else "No checkpoint was saved yet."))
-                code = EXIT_NAN
-                break
-            state = new_state
-            iterations += sched.chunk_iterations
-            env_steps = sched.env_steps(iterations)
-            rate_env = sched.chunk_iterations * cfg.num_envs * runs / chunk_seconds
-            rate_upd = sched.updates(sched.chunk_iterations) * runs / chunk_seconds
-            shown["rates"] = f"{rate_env:,.0f} env steps/s, {rate_upd:,.0f} updates/s (all runs)"
-            log.write("train", env_steps, sched.updates(iterations), wall(),
-                      {**metrics, "env_steps_per_s": np.full(runs, rate_env / runs),
-                       "updates_per_s": np.full(runs, rate_upd / runs)})
-            finished = iterations >= sched.total_iterations
-            if alongside:
-                if finished:  # the final evaluation, stepped to its end with any still riding
-                    start_evaluation()
-                    progress_meta["next_eval"] = env_steps
-                report(collect_evaluations(wait=finished))
-            elif eval_due() or finished:
-                report([(env_steps, evaluate())])
-                progress_meta["next_eval"] = env_steps
-            bar.update(task, completed=env_steps, eval=last_eval["text"],
-                       rates=f"{rate_env:,.0f} env/s {rate_upd:,.0f} upd/s")
-            if finished:
-                save("final")
-                break
-            if env_steps >= progress_meta["next_checkpoint"]:
-                progress_meta["next_checkpoint"] = env_steps + cfg.checkpoint_every
-                save("periodic", wait=False)
-            if stop.signum is not None:
-                save(signal.Signals(stop.signum).name)
-                console.print(f"stopped by {signal.Signals(stop.signum).name}; resume with "
-                              f"python -m d2ac_jax.train --resume {out_dir}")
-                code = EXIT_SIGNAL[stop.signum]
-                break
-            if time_limit is not None and (time.time() - started) + 2 * chunk_seconds > time_limit:
-                save("time limit")
-                console.print(f"time limit reached; resume with python -m d2ac_jax.train --resume {out_dir}")
-                break
-            if alongside and eval_due():  # after the saves: a stopped run starts the due one when resumed
-                start_evaluation()
-                progress_meta["next_eval"] = env_steps
-        # Still running (a NaN stop, or a resume with nothing left to train): made to its end, not lost.
-        report(collect_evaluations(wait=True))
-        log.flush()
-    log.close()
+        columns = [TextColumn("[progress.description]{task.description}"), BarColumn(),
+                   TextColumn("{task.completed:,.0f}/{task.total:,.0f} env steps"),
+                   TextColumn("{task.fields[rates]}"), TextColumn("eval {task.fields[eval]}"),
+                   TimeElapsedColumn(), TimeRemainingColumn()]
+        sched, code = self.sched, None
+        with Progress(*columns, console=self.console, disable=not self.console.is_terminal) as bar:
+            task = bar.add_task("training", total=sched.env_steps(sched.total_iterations),
+                                completed=sched.env_steps(self.iterations), rates="", eval="-")
+            try:
+                self._report(self.evals.begin(self.state.agent.policy_params))
+                # The first evaluation; resumed: the one due at the checkpoint, if any.
+                if self.iterations == 0 and not self.resume or self._eval_due():
+                    self._start_evaluation()
+                while code is None and self.iterations < sched.total_iterations:
+                    code = self._step()
+                    bar.update(task, completed=sched.env_steps(self.iterations), eval=self.last_eval["text"],
+                               rates=self.shown_rates)
+                # Still running (a NaN stop, or a resume with nothing left to train): made to its end, not lost.
+                self._report(self.evals.collect(wait=True))
+            except _SaveFailed as e:
+                self.console.print(str(e))
+                code = EXIT_FAILED
+            self.log.flush()
+        return EXIT_OK if code is None else code
 
-    finished = iterations >= sched.total_iterations and code == EXIT_OK
-    summary = {"finished": finished, "env_steps": sched.env_steps(iterations), "updates": sched.updates(iterations),
-               "wall_time_s": round(wall(), 1), "eval_return_per_seed": last_eval.get("per_seed"),
-               "eval_return": last_eval["text"], "config": cfg.to_dict(),
-               # Of this process (a resumed run's last part): results name the card and JAX.
-               "device": f"{device.device_kind} ({device.platform}) x {sweep.devices}", "jax": jax.__version__}
-    if cfg.delay_sweep:
-        summary["eval_return_per_delay"] = last_eval.get("per_delay")
-    with open(os.path.join(out_dir, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=2)
-    if finished:
-        console.print(f"done: {summary['env_steps']:,} env steps per seed in {summary['wall_time_s']} s; "
-                      f"final eval return {last_eval['text']}")
-    console.print(f"results in {out_dir}  (plot: python -m d2ac_jax.plot {out_dir})")
-    return code
+    def _step(self) -> int | None:
+        """One chunk and what its end brings (evaluations, saves, stops); the exit code once the run stops."""
+        if not self._chunk():
+            return EXIT_FAILED
+        finished = self.iterations >= self.sched.total_iterations
+        self._evaluate_after_chunk(finished)
+        if finished:
+            self._save("final")
+            return EXIT_OK
+        stopped = self._save_or_stop()
+        if stopped is None and self.evals.rides and self._eval_due():  # after the saves: a resume starts it
+            self._start_evaluation()
+        return stopped
 
+    def _chunk(self) -> bool:
+        """Runs one chunk and logs it; False (after an error line) if it turned out NaN or Inf."""
+        import jax
+        import numpy as np
 
-def _oldest_first(riding: list[dict | None]) -> list[int]:
-    """The busy slots of ``riding`` (per slot, its evaluation or None), oldest evaluation first."""
-    return sorted((i for i, r in enumerate(riding) if r is not None), key=lambda i: riding[i]["env_steps"])
+        sched, runs = self.sched, self.sweep.num_runs
+        self.chunk_started = time.time()
+        new_state, metrics = self.evals.run_chunk(self.run, self.state)
+        metrics = jax.device_get(metrics)
+        finite = np.asarray(jax.device_get(self.sweep.finite(new_state)))
+        seconds = self.chunk_seconds = time.time() - self.chunk_started
+        self.chunk_started = None
+        losses_ok = np.all([np.isfinite(metrics[k]) for k in ("critic_loss", "policy_loss")], axis=0)
+        bad = np.flatnonzero(~(finite & losses_ok))
+        if bad.size:
+            self._report_nan(bad)
+            return False
+        self.state = new_state
+        self.iterations += sched.chunk_iterations
+        rate_env = sched.chunk_iterations * self.cfg.num_envs * runs / seconds
+        rate_upd = sched.updates(sched.chunk_iterations) * runs / seconds
+        self.shown_rates = f"{rate_env:,.0f} env/s {rate_upd:,.0f} upd/s"
+        self.rates_text = f"{rate_env:,.0f} env steps/s, {rate_upd:,.0f} updates/s (all runs)"
+        self.log.write("train", sched.env_steps(self.iterations), sched.updates(self.iterations), self._wall(),
+                       {**metrics, "env_steps_per_s": np.full(runs, rate_env / runs),
+                        "updates_per_s": np.full(runs, rate_upd / runs)})
+        return True
+
+    def _report_nan(self, bad) -> None:
+        sched, it = self.sched, self.iterations
+        names = [" ".join(f"{k} {v}" for k, v in self.log.labels[i].items()) for i in bad]
+        last = self.ckpt.latest_step()
+        self.console.print(
+            f"[red]error:[/] NaN or Inf in the losses or parameters of {', '.join(names)} (seed(s) {bad.tolist()} "
+            f"of the sweep) between env steps {sched.env_steps(it)} and {sched.env_steps(it + sched.chunk_iterations)} "
+            f"(update {sched.updates(it)} to {sched.updates(it + sched.chunk_iterations)}); stopped. "
+            + (f"The last good checkpoint is {self.ckpt.directory}/{last}" if last is not None
+               else "No checkpoint was saved yet."))
+
+    def _save_or_stop(self) -> int | None:
+        """A chunk end's periodic save, then a stop for a signal or the time limit; the exit code if stopped."""
+        env_steps = self.sched.env_steps(self.iterations)
+        if env_steps >= self.progress["next_checkpoint"]:
+            self.progress["next_checkpoint"] = env_steps + self.cfg.checkpoint_every
+            self._save("periodic", wait=False)
+        if self.stop.signum is not None:
+            name = signal.Signals(self.stop.signum).name
+            self._save(name)
+            self.console.print(f"stopped by {name}; resume with {_resume_command(self.out_dir)}")
+            return EXIT_SIGNAL[self.stop.signum]
+        if self.time_limit is not None and (time.time() - self.started) + 2 * self.chunk_seconds > self.time_limit:
+            self._save("time limit")
+            self.console.print(f"time limit reached; resume with {_resume_command(self.out_dir)}")
+            return EXIT_OK
+        return None
+
+    # ------------------------------------------------------------------ evaluations
+
+    def _eval_due(self) -> bool:
+        return self.sched.env_steps(self.iterations) >= self.progress["next_eval"] + self.cfg.eval_every
+
+    def _start_evaluation(self) -> None:
+        """Evaluates the current policy now, or starts it riding along."""
+        env_steps = self.sched.env_steps(self.iterations)
+        self._report(self.evals.start(self.state.agent.policy_params, env_steps, self.sched.updates(self.iterations),
+                                      self._wall()))
+        self.progress["next_eval"] = env_steps
+
+    def _evaluate_after_chunk(self, finished: bool) -> None:
+        """Between chunks: the due (or final) evaluation; riding: the final one, and those that ended."""
+        if finished or (self._eval_due() and not self.evals.rides):
+            self._start_evaluation()
+        self._report(self.evals.collect(wait=finished))  # the final one, riding, ends with any still riding
+
+    def _report(self, results) -> None:
+        """Logs ended evaluations; prints their lines where no progress bar shows them."""
+        import numpy as np
+
+        from d2ac_jax.evaluation import mean_and_sem
+
+        for r in results:
+            mean, sem = np.array([mean_and_sem(x) for x in r.returns]).T  # per run, over its episodes
+            metrics = {"return_mean": mean, "return_sem": sem}
+            if r.undelayed is not None:
+                metrics["undelayed_return_mean"] = r.undelayed.mean(axis=1)
+            self.log.write("eval", r.env_steps, r.updates, self._wall() if r.wall_time is None else r.wall_time,
+                           metrics)
+            self.last_eval.update(_eval_summary(metrics["return_mean"].tolist(), self.log.labels))
+            if not self.console.is_terminal:
+                self.console.print(f"env step {r.env_steps:,}: eval return {self.last_eval['text']} over seeds; "
+                                   f"{self.rates_text}")
+
+    # ------------------------------------------------------------------ checkpoints, time, the end
+
+    def _save(self, reason: str, wait: bool = True) -> None:
+        """Checkpoints the run; ``wait``: ends the riding evaluations and logs them first.
+
+        Raises _SaveFailed, naming the cause and the checkpoint to resume from, if it cannot.
+        """
+        from d2ac_jax.checkpoint import CheckpointSaveError
+
+        if wait:
+            self._report(self.evals.collect(wait=True))
+        env_steps = self.sched.env_steps(self.iterations)
+        # Already saved (e.g. periodic, then a signal). Evaluations riding at that save and
+        # logged since are made again by a resume from it.
+        if self.saved_at == env_steps:
+            return
+        meta = {"config": self.cfg.to_dict(),
+                "progress": {**self.progress, "iterations": self.iterations, "wall_time": self._wall()}}
+        riding, riders = self.evals.checkpoint()
+        if riding is not None:
+            meta["riding"] = riding
+        try:
+            self.ckpt.save(env_steps, self.state, meta, riders=riders)
+        except CheckpointSaveError as e:
+            last = self.ckpt.latest_step()
+            then = (f"resume from {self.ckpt.directory}/{last} (env step {last}) with {_resume_command(self.out_dir)}"
+                    if last is not None else "no checkpoint of this run was saved, so there is nothing to resume")
+            raise _SaveFailed(f"[red]error:[/] the {reason} checkpoint at env step {env_steps} could not be saved "
+                              f"({e.cause}); stopped. Once that is fixed, {then}") from None
+        self.saved_at = env_steps
+        self._set_resume_hint(env_steps)
+        self.console.print(f"checkpoint ({reason}) at env step {env_steps}: {self.ckpt.directory}/{env_steps}")
+
+    def close(self) -> None:
+        """Closes the logs and orbax's machinery (whose pending work otherwise warns at exit); idempotent."""
+        log, ckpt, self.log, self.ckpt = self.log, self.ckpt, None, None
+        if log is not None:
+            log.close()
+        if ckpt is not None:
+            ckpt.close()
+
+    def _set_resume_hint(self, step: int) -> None:
+        self.stop.resume_hint = f"resume from env step {step} with {_resume_command(self.out_dir)}"
+
+    def _wall(self) -> float:
+        """Run wall time in s, summed over this run's processes."""
+        return self.wall_before + (time.time() - self.started)
+
+    def _eta(self) -> float | None:
+        """Seconds until the running chunk ends (from the last chunk's time), None before the first."""
+        if self.chunk_seconds is None:
+            return None
+        running = 0.0 if self.chunk_started is None else time.time() - self.chunk_started
+        return max(0.0, self.chunk_seconds - running)
+
+    def finish(self, code: int) -> int:
+        """Closes the logs and checkpoints, writes ``summary.json``; returns ``code``."""
+        import jax
+
+        self.close()
+        sched = self.sched
+        finished = self.iterations >= sched.total_iterations and code == EXIT_OK
+        summary = {"finished": finished, "env_steps": sched.env_steps(self.iterations),
+                   "updates": sched.updates(self.iterations), "wall_time_s": round(self._wall(), 1),
+                   "eval_return_per_seed": self.last_eval.get("per_seed"), "eval_return": self.last_eval["text"],
+                   "config": self.cfg.to_dict(),
+                   # Of this process (a resumed run's last part): results name the card and JAX.
+                   "device": f"{self.device.device_kind} ({self.device.platform}) x {self.sweep.devices}",
+                   "jax": jax.__version__}
+        if self.cfg.delay_sweep:
+            summary["eval_return_per_delay"] = self.last_eval.get("per_delay")
+        try:
+            with open(os.path.join(self.out_dir, "summary.json"), "w") as f:
+                json.dump(summary, f, indent=2)
+        except OSError as e:
+            self.console.print(f"could not write {os.path.join(self.out_dir, 'summary.json')}: {e.strerror}")
+        if finished:
+            self.console.print(f"done: {summary['env_steps']:,} env steps per seed in {summary['wall_time_s']} s; "
+                               f"final eval return {self.last_eval['text']}")
+        self.console.print(f"results in {self.out_dir}  (plot: {python_command()} -m d2ac_jax.plot "
+                           f"{shlex.quote(self.out_dir)})")
+        return code
 
 
 def _last_eval(out_dir: str) -> dict:
@@ -586,11 +781,17 @@ def dry_run(cfg, out_dir: str) -> int:
     return EXIT_OK
 
 
-def main(argv=None) -> int:
+def main(argv=None, keep_signal_handlers: bool = False) -> int:
+    """The command line; returns the exit code. ``keep_signal_handlers``: leave this run's
+    SIGINT/SIGTERM handling in place after it (the process is about to end: a second signal
+    during its shutdown still exits cleanly)."""
     args = build_parser().parse_args(argv)
-    from d2ac_jax.checkpoint import CheckpointError
-    from d2ac_jax.config import ConfigError
-
+    try:
+        from d2ac_jax.checkpoint import CheckpointError
+        from d2ac_jax.config import ConfigError
+    except KeyboardInterrupt:
+        print("interrupted before training started; nothing saved", file=sys.stderr)
+        return EXIT_SIGNAL[signal.SIGINT]
     try:
         cfg = resolve_config(args)
         sched = Schedule.of(cfg)
@@ -608,17 +809,22 @@ def main(argv=None) -> int:
         if args.time_limit is not None and args.time_limit <= 0:
             raise UsageError("--time-limit must be > 0 seconds")
         if args.dry_run:
+            prepare_out_dir(out_dir, create=False)
             check_run_dir(out_dir, bool(args.resume), latest_checkpoint(out_dir))
             return dry_run(cfg, out_dir)
-        return train(cfg, out_dir, resume=bool(args.resume), time_limit=args.time_limit,
-                     tensorboard=not args.no_tensorboard)
+        prepare_out_dir(out_dir)  # before anything compiles
+        # The handlers are in place before anything compiles, so a signal that comes during
+        # set-up also stops cleanly (with a checkpoint) after the first chunk.
+        with _StopFlag(restore=not keep_signal_handlers) as stop:
+            return train(cfg, out_dir, resume=bool(args.resume), time_limit=args.time_limit,
+                         tensorboard=not args.no_tensorboard, stop=stop)
     except (UsageError, ConfigError, CheckpointError) as e:
         print("error: " + " ".join(str(e).split()), file=sys.stderr)  # one line
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("interrupted twice: stopped without saving", file=sys.stderr)
+    except KeyboardInterrupt:  # before the run's own handling was in place
+        print("interrupted before training started; nothing saved", file=sys.stderr)
         return EXIT_SIGNAL[signal.SIGINT]
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(keep_signal_handlers=True))

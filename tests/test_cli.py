@@ -34,7 +34,7 @@ QUICKSTART = os.path.join(REPO, "configs", "quickstart.yaml")
 # chunks end at env steps 600, 1000, 1400, ..., 3400 (8 chunks); checkpoints every >= 800.
 TINY = ["--env", "point", "--set", "hidden=[32,32]", "--set", "episode_length=20", "--num-envs", "4",
         "--set", "warmup_steps=200", "--set", "log_every=400", "--eval-every", "800", "--set", "eval_episodes=4",
-        "--set", "batch_size=32", "--set", "buffer_size=5000", "--checkpoint-every", "800"]
+        "--set", "batch_size=32", "--set", "buffer_size=5000", "--checkpoint-every", "800", "--total-steps", "3400"]
 NO_TB = ["--no-tensorboard"]
 N, HALF = 3400, 1800
 TIME_COLUMNS = {"wall_time", "env_steps_per_s", "updates_per_s"}
@@ -422,24 +422,28 @@ def _state_files(step_dir):
 
 @pytest.mark.parametrize("damage", ["flip_bytes", "delete_file", "metadata"])
 def test_corrupt_checkpoint_is_refused(halves, tmp_path, damage):
+    """Every checkpoint damaged: nothing to fall back to (tests/test_faults.py resumes past one)."""
     run = _copy_run(halves[0], tmp_path / "run")
-    step_dir = os.path.join(run, "checkpoints", str(N))
-    if damage == "flip_bytes":  # every data file, in the middle: sizes unchanged
-        for p in _state_files(step_dir):
-            if os.sep + "d" + os.sep in p:
-                _damage_middle(p)
-    elif damage == "delete_file":
-        os.remove(_state_files(step_dir)[-1])
-    else:
-        with open(os.path.join(step_dir, "meta", "metadata"), "w") as f:
-            f.write("{not json")
+    steps = ckpt_steps(run)
+    for step in steps:
+        step_dir = os.path.join(run, "checkpoints", str(step))
+        if damage == "flip_bytes":  # every data file, in the middle: sizes unchanged
+            for p in _state_files(step_dir):
+                if os.sep + "d" + os.sep in p:
+                    _damage_middle(p)
+        elif damage == "delete_file":
+            os.remove(_state_files(step_dir)[-1])
+        else:
+            with open(os.path.join(step_dir, "meta", "metadata"), "w") as f:
+                f.write("{not json")
     rc, err = cli(["--resume", run, "--total-steps", N + 400] + NO_TB)
     lines = [line for line in err.splitlines() if line.strip()]
     assert rc == 2 and "Traceback" not in err, err
     assert lines[-1].startswith("error:") and f"checkpoints/{N}" in lines[-1], err
     assert "corrupt" in lines[-1], lines[-1]
-    # Nothing was overwritten, not even the config (the refused resume asked for N + 400 steps).
-    assert ckpt_steps(run)[-1] == N and summary(run)["env_steps"] == N
+    # Nothing was overwritten or moved, not even the config (the refused resume asked for N + 400 steps).
+    assert ckpt_steps(run) == steps and steps[-1] == N and summary(run)["env_steps"] == N
+    assert not os.path.exists(os.path.join(run, "checkpoints_skipped"))
     assert config_lib.load_yaml(os.path.join(run, "config.yaml")).total_steps == N
 
 
