@@ -9,13 +9,16 @@ from brax.envs.base import Env
 from brax.envs.wrappers.training import EpisodeWrapper
 
 from d2ac_jax.envs.delayed import DelayedEnv
+from d2ac_jax.envs.pendulum import PendulumEnv
 from d2ac_jax.envs.toy import CounterEnv, PointEnv
 from d2ac_jax.envs.training import TrainingEnv
 
 __all__ = ["ENV_NAMES", "make_env", "make_inner_env"]
 
 MUJOCO_ENVS = ("hopper", "walker2d", "ant", "humanoid", "reacher", "halfcheetah")
-TOY_ENVS: dict[str, Callable[[], Env]] = {"counter": CounterEnv, "point": PointEnv}
+# Pure-JAX envs without a brax System (render draws pendulum by posing a model, see its view());
+# pendulum is the classic-control swing-up that learns on a 2-core CPU (the CPU sweep's example).
+TOY_ENVS: dict[str, Callable[[], Env]] = {"counter": CounterEnv, "point": PointEnv, "pendulum": PendulumEnv}
 ENV_NAMES = MUJOCO_ENVS + tuple(TOY_ENVS)
 BACKENDS = ("mjx", "generalized", "positional", "spring")
 
@@ -42,7 +45,8 @@ def make_env(name: str, obs_delay="none", action_delay="none", episode_length: i
 
     Args:
       name: one of ``hopper, walker2d, ant, humanoid, reacher, halfcheetah``
-        (MuJoCo through brax) or the toy envs ``counter, point``.
+        (MuJoCo through brax), the toy envs ``counter, point`` or the
+        classic-control ``pendulum`` swing-up (pure JAX).
       obs_delay, action_delay: delay specs (see :func:`d2ac_jax.delays.get`).
       episode_length: time limit in env steps; its truncation travels with the
         observation like termination.
