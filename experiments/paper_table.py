@@ -13,7 +13,7 @@ At the issue's minimum of 2e5 updates per run (20 env steps per update):
 runs x 10 episodes vmapped, runs until the longest episode has ended, so the
 curves get 9 points, not one per chunk. Measured: hopper x d2ac took two
 commands on an H200, 536 s + 347 s (611 s of training and evaluation,
-docs/RESULTS.md), more than one 10-minute command: run it twice back to back
+results/paper/RESULTS.md), more than one 10-minute command: run it twice back to back
 on one machine, which keeps the checkpoint, or split it with
 ``--delays-per-program 2``. hopper x sac fit one command: 493 s, 378.6 s of
 training and evaluation.)
@@ -43,7 +43,8 @@ the best in bold, the paper's numbers beside ours, and per env and delay the
 check "D2AC beats SAC by more than the combined s.e.m."
 (sqrt(sem_d2ac^2 + sem_sac^2)), the same margin of D2AC against each other
 method, and one table of the learning curves per (env, algorithm); plus one
-learning-curve PNG per env and delay.
+learning-curve figure per env with a panel per delay (``curves_<env>.png``) and
+one PNG per env and delay (``curves_<env>_<delay>.png``).
 The curves of any run directory can be redrawn with ``python -m d2ac_jax.plot DIR``.
 """
 
@@ -404,6 +405,49 @@ def plot_curves(curves: dict, out: str, envs, delays) -> list[str]:
     return paths
 
 
+def plot_env_panels(curves: dict, out: str, envs, delays) -> list[str]:
+    """One figure per env, ``curves_<env>.png``: a panel per delay (two columns), a line per
+    algorithm, mean ± s.e.m. over seeds (``curves`` as ``read_curves`` gives them)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    ncols = min(2, len(delays))
+    nrows = math.ceil(len(delays) / ncols)
+    for env in envs:
+        if not any(c_env == env for c_env, *_ in curves):
+            continue
+        fig, axes = plt.subplots(nrows, ncols, figsize=(5.2 * ncols, 3.6 * nrows), squeeze=False,
+                                 sharex=True)
+        handles = {}
+        for ax, delay in zip(axes.flat, delays):
+            for (c_env, algo, c_delay), (steps, mean, sem, seeds, _) in curves.items():
+                if (c_env, c_delay) != (env, delay):
+                    continue
+                line, = ax.plot(steps, mean, label=f"{ALGO_NAMES.get(algo, algo)} ({seeds} seeds)")
+                ax.fill_between(steps, mean - sem, mean + sem, color=line.get_color(), alpha=0.2, linewidth=0)
+                handles.setdefault(line.get_label(), line)
+            ax.set_title(f"{DELAY_NAMES.get(delay, delay)} observation delay", fontsize=10)
+            ax.grid(alpha=0.3)
+        for ax in axes.flat[len(delays):]:
+            ax.set_visible(False)
+        for ax in axes[-1]:
+            ax.set_xlabel("environment steps")
+        for ax in axes[:, 0]:
+            ax.set_ylabel("evaluation return")
+        fig.suptitle(f"{env}: evaluation return, mean ± s.e.m. over seeds")
+        fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=min(6, len(handles)),
+                   fontsize=8, frameon=False)
+        fig.tight_layout(rect=(0, 0.06, 1, 1))
+        path = os.path.join(out, f"curves_{env}.png")
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", required=True, help="directory of the run directories and RESULTS.md")
@@ -456,6 +500,7 @@ def main(argv=None) -> int:
         f.write("\n## Learning curves\n\nEvaluation return, mean ± s.e.m. over seeds, at each evaluation.\n\n")
         f.write(curves_markdown(curves, envs, algos, delays))
     plot_curves(curves, args.out, envs, delays)
+    plot_env_panels(curves, args.out, envs, delays)
     print(f"{'all runs finished' if done else 'runs left: run again to continue'}; "
           f"table in {os.path.join(args.out, 'RESULTS.md')}")
     return 0 if done else 3
