@@ -380,7 +380,7 @@ def test_sdr_window_padded_for_a_sweep_changes_nothing(algo):
     np.testing.assert_allclose(out["long"]["critic_loss"], out["short"]["critic_loss"], rtol=1e-5, atol=1e-4)
 
 
-@pytest.mark.parametrize("algo,window", [("d2ac", 4), ("sac", 1), ("bpql", 3)])
+@pytest.mark.parametrize("algo,window", [pytest.param("d2ac", 4, marks=pytest.mark.slow), ("sac", 1), ("bpql", 3)])
 def test_bfloat16_target_pass_rounds_the_same_targets(algo, window):
     """target_dtype=bfloat16: same parameters, targets within bf16 rounding of float32's, not equal to them."""
     rng = np.random.default_rng(13)

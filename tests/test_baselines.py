@@ -218,7 +218,7 @@ def aug_state(algo: str):
     return trainer, None, jax.jit(trainer.init)(jax.random.key(0)), None
 
 
-@pytest.mark.parametrize("algo", ["sac_aug", "bpql"])
+@pytest.mark.parametrize("algo", [pytest.param("sac_aug", marks=pytest.mark.slow), "bpql"])
 def test_buffer_history_is_the_last_actions_sent(algo):
     """Row t's ``history`` = the last M actions of the episode sent before ``action`` (zeros before its start)."""
     trainer, _, state, _ = aug_state(algo)

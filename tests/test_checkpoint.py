@@ -48,7 +48,8 @@ def test_signature_is_the_same_in_another_process(hopper_signature):
     assert out.stdout.split()[-1] == hopper_signature
 
 
-@pytest.mark.parametrize("overrides", [dict(num_envs=8), dict(algo="sac"), dict(obs_delay="uniform")])
+@pytest.mark.parametrize("overrides", [dict(num_envs=8), pytest.param(dict(algo="sac"), marks=pytest.mark.slow),
+                                       dict(obs_delay="uniform")])
 def test_signature_changes_with_the_state(hopper_signature, overrides):
     assert _signature(**overrides) != hopper_signature
 

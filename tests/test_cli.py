@@ -259,6 +259,7 @@ def test_resume_is_exact_under_random_delays(cache_dir, tmp_path):
     assert leaves_equal(a, h)
 
 
+@pytest.mark.slow  # 30 s: two processes sharing a compilation cache
 def test_resume_compiles_nothing_new(cache_dir, tmp_path):
     """A resumed run's chunk program is the fresh run's, so the compilation cache has it (lowered
     from the restored, device-committed arrays it was another program: a miss, 15.6 s against 3.9 s
@@ -514,7 +515,8 @@ def test_nan_stops_with_step_range(nan_run):
 # SIGTERM: a checkpoint every chunk, so the signal's checkpoint falls on a step just saved.
 # SIGINT-early: the signal comes during set-up (right after the banner, before compiling).
 @pytest.mark.parametrize("sig,code,every,when", [(signal.SIGINT, 130, 800, "compiled a chunk"),
-                                                 (signal.SIGTERM, 143, 400, "compiled a chunk"),
+                                                 pytest.param(signal.SIGTERM, 143, 400, "compiled a chunk",
+                                                              marks=pytest.mark.slow),
                                                  (signal.SIGINT, 130, 800, "d2ac-jax")],
                          ids=["SIGINT", "SIGTERM", "SIGINT-early"])
 def test_signal_checkpoints_and_resumes(cache_dir, tmp_path, sig, code, every, when):
@@ -575,7 +577,8 @@ def test_alongside_run_equals_run_evaluating_between_chunks(straight, tmp_path):
     assert summary(out)["eval_return"] == summary(straight[0])["eval_return"]
 
 
-@pytest.mark.parametrize("resumed", [[], ["--set", "eval_alongside=false"]], ids=["alongside", "between-chunks"])
+@pytest.mark.parametrize("resumed", [[], pytest.param(["--set", "eval_alongside=false"], marks=pytest.mark.slow)],
+                         ids=["alongside", "between-chunks"])
 def test_alongside_evaluation_due_at_a_stop_runs_after_the_resume(cache_dir, tmp_path, resumed):
     """An evaluation due when --time-limit stops the run is not checkpointed half-done: the resumed
     run makes it, from the checkpoint's policy, alongside or not; a stale row of it (logged, then
@@ -601,6 +604,7 @@ def test_alongside_evaluation_due_at_a_stop_runs_after_the_resume(cache_dir, tmp
 
 # ---------------------------------------------------------------------------------------------- devices
 
+@pytest.mark.slow  # 60 s: a second process with two host devices
 def test_seeds_sharded_over_two_devices(cache_dir, straight, tmp_path):
     """Half the run evaluating between chunks, the resumed half with evaluations alongside training."""
     out = str(tmp_path / "run")
@@ -781,6 +785,7 @@ def test_eval_slots_are_the_evaluations_that_can_overlap(overrides, slots):
     assert Schedule.of(cfg).eval_slots(cfg, horizon) == slots
 
 
+@pytest.mark.slow  # 120 s: 40,000 env steps at XLA's default optimisation
 def test_quickstart_trains(tmp_path, default_compile_env):
     """What `make train` runs, in its own process and at XLA's default optimisation (tests/conftest.py
     lowers it for the suite's tiny programs; this one trains 40,000 env steps, where run time counts)."""

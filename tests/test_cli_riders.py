@@ -63,6 +63,7 @@ def test_a_stop_right_after_a_checkpoint_holding_riders_resumes_to_the_same_rows
     assert _rows(out, "train") == _rows(between, "train")
 
 
+@pytest.mark.slow  # 23 s
 def test_one_slot_steps_the_riding_evaluation_alone_before_the_next(overlapping, tmp_path):
     between = overlapping["between"][0]
     out = str(tmp_path / "run")

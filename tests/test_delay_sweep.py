@@ -109,6 +109,7 @@ def test_delay_table(sweep):
     assert table.obs_pmf.shape == (2, 7) and table.action_pmf.shape == (2, 2)
 
 
+@pytest.mark.slow  # 21 s; the CLI sweep test below logs every setting and seed
 def test_sweep_runs_settings_times_seeds(sweep):
     keys = sweep.run_keys(0)
     assert keys.shape == (4, 2) and sweep.num_runs == 4
@@ -141,6 +142,7 @@ def test_init_and_compile_is_init_then_run(sweep):
     assert same(compiled(state), sweep.run(reference))
 
 
+@pytest.mark.slow  # 15 s
 def test_sac_aug_sweep_keeps_each_settings_history():
     """sac_aug over constant:2 (M = 2) and gamma + constant:1 (M = 7) in one program."""
     cfg = TrainConfig(env="counter", algo="sac_aug", episode_length=12, num_envs=2, hidden=(8,), batch_size=4,
@@ -156,6 +158,7 @@ def test_sac_aug_sweep_keeps_each_settings_history():
     assert np.any(stored[0, :, :, 5:] != 0.0) and np.any(stored[1, :, :, :5] != 0.0)
 
 
+@pytest.mark.slow  # 16 s
 def test_bpql_sweep_keeps_each_settings_look_ahead_and_history():
     """bpql over constant:1 (d = 1) and uniform (1..13, d = round(7.0) = 7) in one program.
 
@@ -246,6 +249,7 @@ def test_cli_delay_sweep_logs_every_setting_and_seed(cli_sweep):
         assert stats["per_seed"] == vals and stats["mean"] == pytest.approx(np.mean(vals))
 
 
+@pytest.mark.slow  # 19 s; resume is exact in tests/test_cli.py
 def test_cli_delay_sweep_resumes_and_plots(cli_sweep, tmp_path):
     from d2ac_jax import plot as plot_cli
     from d2ac_jax import train as train_cli

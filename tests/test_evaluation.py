@@ -85,6 +85,7 @@ def test_counter_reward_is_conserved(obs_delay, action_delay):
         np.testing.assert_array_equal(np.asarray(undelayed(params, jax.random.PRNGKey(0))), np.full(6, want))
 
 
+@pytest.mark.slow  # 15 s
 def test_early_stop_matches_full_horizon():
     """Episodes that terminate early under delays: the loop that stops when all have ended gives
     the returns of a rollout over the whole horizon (rewards summed while alive), also under vmap."""
@@ -159,6 +160,7 @@ def _leaves_equal(a, b):
     return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
 
 
+@pytest.mark.slow  # 21 s
 def test_alongside_counter_earns_every_reward():
     """Counter env, uniform delays: episodes that ride along with training earn 1 + ... + L each, as
     every policy does, and have all ended once a chunk outlasts the horizon."""
@@ -223,6 +225,7 @@ def test_alongside_from_any_step_equals_evaluate(point_sweep):
     np.testing.assert_array_equal(np.asarray(sweep.finish_eval(episodes).returns), want)
 
 
+@pytest.mark.slow  # 25 s; tests/test_cli_riders.py rides two at once end to end
 def test_two_evaluations_ride_at_once_each_equal_evaluate(point_sweep):
     """Two evaluations of two policies, started a chunk apart, in the two slots of one stack:
     training is as without riders, the older can be finished alone while the younger rides on,

@@ -240,7 +240,8 @@ def _assert_clean(err):
         assert noise not in err, err
 
 
-@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), pytest.param(signal.SIGTERM, 143, marks=pytest.mark.slow)],
+                         ids=["SIGINT", "SIGTERM"])
 def test_first_signal_answers_at_once_and_the_run_stops_after_its_chunk(cache_dir, tmp_path, sig, code):
     # Checkpoints at 1000, then the signal's at 1400, after the held chunk 3.
     proc, watchdog = _start(cache_dir, tmp_path / "run", script=BLOCKING_CLI, checkpoint_every=800)

@@ -16,6 +16,7 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from d2ac_jax.config import TrainConfig
 from d2ac_jax.envs import make_env
@@ -97,5 +98,6 @@ def test_d2ac_learns_point_with_delay():
     train_and_evaluate("d2ac", "constant:2")
 
 
+@pytest.mark.slow  # 30 s of training; test_d2ac_learns_point_with_delay stays fast
 def test_sac_learns_point_without_delay():
     train_and_evaluate("sac", "none")

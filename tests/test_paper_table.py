@@ -110,6 +110,7 @@ def test_min_left_starts_no_program_that_cannot_finish(tmp_path):
     assert rc == 3 and not any(os.path.isdir(tmp_path / "q" / d) for d in os.listdir(tmp_path / "q"))
 
 
+@pytest.mark.slow  # 55 s: six algorithms trained in subprocesses
 def test_quick_run_is_resumable_and_writes_the_table(tmp_path):
     out = str(tmp_path / "paper")
     # 61 s: the first program runs, the second is left for later (each needs >= 60 s of budget).

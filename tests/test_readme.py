@@ -1,7 +1,7 @@
-"""Every command in README.md runs: the Python example as written, the CLI
-commands through ``--dry-run`` (full validation, no training: the hopper jobs
-take GPU-hours), ``--resume`` and ``plot`` on a real tiny run.
-``make train`` runs in tests/test_cli.py (test_quickstart_trains), ``make test``
+"""Every command in README.md and docs/USAGE.md runs: README's Python example as
+written, the CLI commands through ``--dry-run`` (full validation, no training: the
+hopper jobs take GPU-hours), ``--resume`` and ``plot`` on a real tiny run.
+``make train`` runs in tests/test_cli.py (test_quickstart_trains, with make test-all), ``make test``
 is this suite."""
 
 import json
@@ -18,18 +18,20 @@ from d2ac_jax import train as train_cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 README = open(os.path.join(ROOT, "README.md")).read()
+USAGE = open(os.path.join(ROOT, "docs", "USAGE.md")).read()  # the reference the README points to
 TINY = ["--env", "point", "--set", "hidden=[16,16]", "--set", "episode_length=10", "--num-envs", "2",
         "--total-steps", "400", "--set", "warmup_steps=40", "--set", "log_every=80", "--eval-every", "200",
         "--set", "eval_episodes=2", "--set", "batch_size=8", "--set", "buffer_size=400", "--no-tensorboard"]
 
 
-def blocks(lang):
-    return re.findall(rf"```{lang}\n(.*?)```", README, re.S)
+def blocks(lang, text=README):
+    return re.findall(rf"```{lang}\n(.*?)```", text, re.S)
 
 
 def commands(prefix):
+    """The command lines starting with ``prefix`` in the bash blocks of README.md and docs/USAGE.md."""
     out = []
-    for block in blocks("bash"):
+    for block in blocks("bash") + blocks("bash", USAGE):
         for line in block.splitlines():
             line = line.split("#")[0].strip()
             if line.startswith(prefix):
@@ -93,7 +95,7 @@ def test_plot_command(tiny_runs, tmp_path):
 
 
 def test_paper_table_command_parses(tmp_path):
-    """The README's paper_table command, writing its (empty) table only: the runs take GPU-hours."""
+    """The paper_table command of docs/USAGE.md, writing its (empty) table only: the runs take GPU-hours."""
     sys.path.insert(0, os.path.join(ROOT, "experiments"))
     import paper_table
 

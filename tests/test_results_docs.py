@@ -1,7 +1,8 @@
 """The committed results agree with the code and the docs: ``paper_table.py --table-only`` on a
-copy of results/paper rewrites results/paper/RESULTS.md as committed, and every table that
-docs/RESULTS.md copies from it (final returns, the check, D2AC against the others, the
-learning curves) holds the same rows."""
+copy of results/paper rewrites results/paper/RESULTS.md as committed, every table that
+docs/RESULTS.md copies from it (final returns, the check, D2AC against the others) holds the
+same rows, and docs/RESULTS.md shows the learning curves as the per-env figures the script
+draws (``curves_<env>.png``, one panel per delay), one for every env that has curves."""
 
 import os
 import re
@@ -44,16 +45,22 @@ def _curve_tables(text: str) -> dict[str, list[str]]:
 
 
 @pytest.fixture(scope="module")
-def generated(tmp_path_factory):
-    """results/paper/RESULTS.md as paper_table writes it now, from a copy of the run directories
-    (without their TensorBoard logs, which the table does not read)."""
+def generated_dir(tmp_path_factory):
+    """The directory paper_table writes now (RESULTS.md and the figures), from a copy of the run
+    directories (without their TensorBoard logs, which the table does not read)."""
     out = tmp_path_factory.mktemp("paper")
     for name in os.listdir(RESULTS):
         if os.path.isdir(os.path.join(RESULTS, name)):
             shutil.copytree(os.path.join(RESULTS, name), out / name, ignore=shutil.ignore_patterns("tb"))
     code = paper_table.main(["--out", str(out), "--table-only"])
     assert code in (0, 3)  # 3: some programs have not run yet
-    with open(out / "RESULTS.md") as f:
+    return out
+
+
+@pytest.fixture(scope="module")
+def generated(generated_dir):
+    """results/paper/RESULTS.md as paper_table writes it now."""
+    with open(generated_dir / "RESULTS.md") as f:
         return f.read()
 
 
@@ -77,8 +84,55 @@ def test_docs_copy_each_results_table(generated, docs, header):
     assert _table_after(docs, header) == ours
 
 
-def test_docs_copy_every_learning_curve(generated, docs):
-    ours, copied = _curve_tables(generated), _curve_tables(docs)
-    assert ours and set(copied) == set(ours)
-    for title, rows in ours.items():
-        assert copied[title] == rows, title
+def test_docs_show_every_env_learning_curve_figure(generated, generated_dir, docs):
+    """One figure per env that has learning curves: the script draws it, it is committed, and
+    docs/RESULTS.md embeds it (the curves as numbers stay in results/paper/RESULTS.md)."""
+    envs = {title.split(",")[0] for title in _curve_tables(generated)}
+    assert envs
+    shown = set(re.findall(r"!\[[^\]]*\]\(\.\./results/paper/curves_([a-z0-9]+)\.png\)", docs))
+    assert shown == envs
+    for env in envs:
+        assert os.path.getsize(generated_dir / f"curves_{env}.png") > 0
+        with open(os.path.join(RESULTS, f"curves_{env}.png"), "rb") as f:
+            assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+SDR_LAW = os.path.join(ROOT, "results", "sdr_law")
+SDR_LAW_REFERENCE = "hopper:send/fallback (256 x 13)=results/paper/hopper_d2ac"
+
+
+def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, docs):
+    """``sdr_law_study.py --table-only`` on a copy of results/sdr_law writes the committed
+    RESULTS.md, and docs/RESULTS.md's SDR-law section holds its rows."""
+    import sdr_law_study
+
+    out = tmp_path / "sdr_law"
+    shutil.copytree(SDR_LAW, out)
+    label, _, directory = SDR_LAW_REFERENCE.partition("=")
+    sdr_law_study.main(["--out", str(out), "--envs", "hopper", "--table-only",
+                        "--reference", f"{label}={os.path.join(ROOT, directory)}"])
+    generated = (out / "RESULTS.md").read_text().splitlines()
+    with open(os.path.join(SDR_LAW, "RESULTS.md")) as f:
+        committed = f.read().splitlines()
+    assert [l for l in generated if not l.startswith("Reference")] == \
+        [l for l in committed if not l.startswith("Reference")]
+    section = docs.split("## SDR target law", 1)[1]
+    for header in ("| variant (law/unapplied) |", "| variant |"):
+        assert _table_after(section, header) == _table_after("\n".join(generated), header)
+
+
+def test_cpu_sweep_table_in_usage_is_what_the_runs_give(tmp_path):
+    """``cpu_sweep.py --table-only`` on a copy of results/cpu_sweep writes the committed
+    RESULTS.md, and docs/USAGE.md holds its rows."""
+    import cpu_sweep
+
+    out = tmp_path / "cpu_sweep"
+    shutil.copytree(os.path.join(ROOT, "results", "cpu_sweep"), out)
+    cpu_sweep.main(["--out", str(out), "--table-only"])
+    generated = (out / "RESULTS.md").read_text()
+    with open(os.path.join(ROOT, "results", "cpu_sweep", "RESULTS.md")) as f:
+        committed = f.read()
+    rows = _table_after(generated, "| policy |")
+    assert rows == _table_after(committed, "| policy |") and len(rows) == 4
+    with open(os.path.join(ROOT, "docs", "USAGE.md")) as f:
+        assert _table_after(f.read(), "| policy |") == rows

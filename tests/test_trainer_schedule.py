@@ -42,7 +42,7 @@ def _train(cfg: TrainConfig):
     return jax.jit(lambda s: trainer.run(s, ITERATIONS))(state)
 
 
-@pytest.mark.parametrize("updates_per_step", [3, 4])
+@pytest.mark.parametrize("updates_per_step", [3, pytest.param(4, marks=pytest.mark.slow)])
 def test_actor_steps_every_policy_delay_critic_steps(updates_per_step):
     state, metrics = _train(_config(updates_per_step))
     critic_steps = ITERATIONS * updates_per_step
@@ -53,6 +53,7 @@ def test_actor_steps_every_policy_delay_critic_steps(updates_per_step):
     assert np.isfinite(float(metrics["critic_loss"])) and np.isfinite(float(metrics["policy_loss"]))
 
 
+@pytest.mark.slow  # 29 s
 def test_unrolled_update_scan_gives_the_same_state():
     rolled, _ = _train(_config(4, unroll=1))
     unrolled, _ = _train(_config(4, unroll=2))
@@ -120,6 +121,7 @@ def test_switched_schedule_is_agent_updates_cond_schedule(updates_per_step, poli
                                    err_msg=name)
 
 
+@pytest.mark.slow  # 23 s
 def test_vmapped_runs_keep_the_switch_and_match_each_run_alone():
     """make_sweep's program for 2 runs."""
     sweep, states, _, run_alone = _odd_runs(3, 2)
