@@ -36,7 +36,8 @@ __all__ = ["CheckpointCorrupt", "CheckpointError", "CheckpointSaveError", "Check
 
 # 2: the signature hashes key paths (version 1 hashed the treedef's repr, which holds object addresses)
 # 3: the env state keeps each run's history_used (DelayQueues), and BPQL's pmf is one-hot at its d
-FORMAT_VERSION = 3
+# 4: the delay queues stamp each observation with the newest applied action (stamp, inner_stamp, action_lag)
+FORMAT_VERSION = 4
 CHECKSUM_FILE = "d2ac_checksums.json"
 _ITEMS = ("state", "meta", "riders")
 
@@ -208,6 +209,8 @@ class Checkpointer:
 
         Raises :class:`CheckpointSaveError` if the files cannot be written; the
         step's partial files are removed then and the earlier steps are untouched.
+        If only the checksum file cannot be written, the step orbax committed stays
+        (it restores, unchecked) and the error says so.
         """
         meta = {**metadata, "format_version": FORMAT_VERSION, "signature": state_signature(state), "step": step}
         items = {"state": ocp.args.StandardSave(_drop_empty(state))}
@@ -352,8 +355,7 @@ class Checkpointer:
         try:
             restored = self._manager.restore(step, args=ocp.args.Composite(**{item: ocp.args.StandardRestore(abstract)}))
         except Exception as e:  # orbax raises many types for damaged files
-            raise CheckpointCorrupt(f"checkpoint {self.directory}/{step} could not be read: "
-                                  f"{type(e).__name__}: {str(e).splitlines()[0][:200]}") from None
+            raise CheckpointCorrupt(f"checkpoint {self.directory}/{step} could not be read: {_cause(e)}") from None
         return _uncommitted(_fill_empty(restored[item], like), like)
 
     def _resolve(self, step: int | None) -> int:

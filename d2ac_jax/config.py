@@ -114,6 +114,9 @@ class LearnerConfig:
         if self.sdr_unapplied not in SDR_UNAPPLIED:
             raise ConfigError(f"sdr_unapplied: unknown {self.sdr_unapplied!r}; "
                               f"choose one of {', '.join(SDR_UNAPPLIED)}")
+        if not ALGORITHMS[self.algo].sdr and (self.sdr_law, self.sdr_unapplied) != ("send", "fallback"):
+            with_sdr = ", ".join(name for name, spec in ALGORITHMS.items() if spec.sdr)
+            raise ConfigError(f"sdr_law/sdr_unapplied: {self.algo} has no SDR target; they apply to {with_sdr}")
         _positive(self, "critic_lr", "policy_lr", "alpha_lr", "policy_delay", "td_bound", "target_noise_clip")
         _non_negative(self, "loss_stabiliser")
         if not self.hidden or any(h < 1 for h in self.hidden):

@@ -82,7 +82,10 @@ def load_run(run_dir: str, step: int | None = None):
     sweep = make_sweep(trainer, cfg.num_seeds, Schedule.of(cfg).chunk_iterations)
     ckpt = Checkpointer(os.path.join(run_dir, "checkpoints"), keep=cfg.keep_checkpoints)
     step = latest if step is None else step
-    state, _ = ckpt.restore(sweep.abstract_state(sweep.run_keys(cfg.seed)), step)
+    try:
+        state, _ = ckpt.restore(sweep.abstract_state(sweep.run_keys(cfg.seed)), step)
+    finally:
+        ckpt.close()
     return cfg, trainer, state, step
 
 

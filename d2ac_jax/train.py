@@ -27,7 +27,6 @@ import time
 from typing import Callable
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
-EXIT_NAN = EXIT_FAILED
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 # Keys that may change when resuming: they do not change the state's shapes or the update.
 RESUMABLE_KEYS = ("total_steps", "eval_every", "eval_episodes", "eval_undelayed", "eval_alongside", "eval_slots",

@@ -421,6 +421,7 @@ def trained_bpql():
     return trainer, state, metrics, time.perf_counter() - start
 
 
+@pytest.mark.slow  # 41 s of training (shared with the test below); BPQL's update is checked exactly in this file
 def test_bpql_learns_point_with_delay():
     trainer, state, metrics, train_s = trained_bpql()
     assert int(state.agent.step) == 2000
@@ -434,6 +435,7 @@ def test_bpql_learns_point_with_delay():
     assert trained.mean() > random_ret + 0.5 * abs(random_ret), (trained.mean(), random_ret)  # about -10 to -13
 
 
+@pytest.mark.slow  # shares the 41 s training above
 def test_bpql_trained_policy_undelayed_evaluation():
     trainer, state, _, _ = trained_bpql()
     returns = np.asarray(jax.jit(make_evaluate(trainer, episodes=8, delayed=False))(state.agent.policy_params,

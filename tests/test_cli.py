@@ -239,6 +239,7 @@ def test_resume_is_exact(straight, halves):
     assert summary(out_h)["finished"] is True and summary(out_h)["env_steps"] == N
 
 
+@pytest.mark.slow  # 28 s; test_resume_is_exact stays fast
 def test_resume_is_exact_under_random_delays(cache_dir, tmp_path):
     """The same with gamma delays: the delay queues, their PRNG keys and messages in flight, the
     action history and the SDR window's buffer rows come back too."""

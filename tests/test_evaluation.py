@@ -185,6 +185,7 @@ def point_sweep():
     return sweep
 
 
+@pytest.mark.slow  # 34 s (shared with the test below); tests/test_cli.py checks alongside == between chunks end to end
 def test_alongside_changes_no_training_and_equals_evaluate(point_sweep):
     sweep = point_sweep
     keys = sweep.run_keys(0)
@@ -208,6 +209,7 @@ def test_alongside_changes_no_training_and_equals_evaluate(point_sweep):
     np.testing.assert_array_equal(np.asarray(episodes.returns), want)
 
 
+@pytest.mark.slow  # shares the compile above
 def test_alongside_from_any_step_equals_evaluate(point_sweep):
     """Episodes started from the policy after a chunk, ridden over two chunks (partly ended), then finished."""
     sweep = point_sweep

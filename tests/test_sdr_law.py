@@ -213,3 +213,8 @@ def test_config_laws():
     for key, bad in (("sdr_law", "arrived"), ("sdr_unapplied", "skip")):
         with pytest.raises(ConfigError, match=key):
             cfg.replace(**{key: bad})
+    for algo in ("sac", "dsac", "sac_aug", "bpql"):  # no SDR target to change
+        assert cfg.replace(algo=algo, sdr_law="send").algo == algo
+        for key, value in (("sdr_law", "hindsight"), ("sdr_unapplied", "drop")):
+            with pytest.raises(ConfigError, match=f"{algo} has no SDR target"):
+                cfg.replace(**{"algo": algo, "sdr_law": "send", key: value})

@@ -207,7 +207,7 @@ def make_agent(config: AgentConfig) -> Agent:
         ``send``/``arrival``: ``state.pmf`` (that law, padded); ``hindsight``: the
         true row, from the batch's ``action_lag`` (``sdr.hindsight_mass``).
         """
-        if config.sdr_law == "hindsight":
+        if spec.sdr and config.sdr_law == "hindsight":
             mass = jax.vmap(sdr.hindsight_mass)(batch["action_lag"])
             return jax.vmap(sdr.mixture_weights)(batch["episode_end"], mass)
         return jax.vmap(sdr.mixture_weights, in_axes=(0, None))(batch["episode_end"], state.pmf)

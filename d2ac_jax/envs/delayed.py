@@ -77,8 +77,9 @@ class DelayedState:
     ``applied_action`` (``[act_dim]`` what the inner env applied at the last
     step), ``action_lag`` (int32: the step's sent action index ``t`` minus the
     sent index of the newest action reflected in the observation shown; 0
-    without delay, ``t + 1`` when none is; the SDR ``hindsight`` target reads
-    it) and ``steps`` (int32 agent steps).
+    without delay, ``t + 1`` when none is; 0 after ``reset``, where no action
+    was sent; the SDR ``hindsight`` target reads it) and ``steps`` (int32
+    agent steps).
     """
 
     inner: State
