@@ -266,12 +266,17 @@ class Checkpointer:
         would delete it as an old one.
         """
         target_dir = self.directory + "_skipped"
-        os.makedirs(target_dir, exist_ok=True)
         target, n = os.path.join(target_dir, str(step)), 1
         while os.path.exists(target):
             n += 1
             target = os.path.join(target_dir, f"{step}-{n}")
-        os.rename(os.path.join(self.directory, str(step)), target)
+        try:
+            os.makedirs(target_dir, exist_ok=True)
+            os.rename(os.path.join(self.directory, str(step)), target)
+        except OSError as e:
+            raise CheckpointError(f"checkpoint {self.directory}/{step} is damaged and could not be moved aside "
+                                  f"to {target}: {_cause(e)}; move or delete it yourself to resume from an "
+                                  "older one") from None
         self._manager.reload()
         return target
 

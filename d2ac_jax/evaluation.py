@@ -328,7 +328,7 @@ class EvalRiders(Evaluations):
 
         ``wall_time``: now, before any of that (the first call compiles ``start_eval``).
         """
-        ended = self._collect(wait=True, which=_oldest_first(self.riding)[:1]) if all(self.riding) else []
+        ended = self.collect(wait=True, which=_oldest_first(self.riding)[:1]) if all(self.riding) else []
         slot = self.riding.index(None)
         self.riders = self.sweep.put_eval(self.riders, self.sweep.start_eval(policy_params, self.keys(env_steps)),
                                           slot)
@@ -337,19 +337,16 @@ class EvalRiders(Evaluations):
                              "undelayed": None if undelayed is None else undelayed.tolist()}
         return ended
 
-    def collect(self, wait: bool) -> list[EvalResult]:
-        """The riding evaluations that have ended, oldest first, up to the first still running.
-
-        ``wait``: steps every busy slot alone to its end first.
-        """
-        return self._collect(wait)
-
     def checkpoint(self) -> tuple[dict | None, object]:
         if not any(self.riding):
             return None, None
         return {"slots": self.slots, "episodes": self.episodes, "evaluations": list(self.riding)}, self.riders
 
-    def _collect(self, wait: bool, which: list[int] | None = None) -> list[EvalResult]:
+    def collect(self, wait: bool, which: list[int] | None = None) -> list[EvalResult]:
+        """The riding evaluations that have ended, oldest first, up to the first still running.
+
+        ``wait``: steps the busy slots (``which``, default all) alone to their end first.
+        """
         busy = _oldest_first(self.riding)
         if not busy:
             return []

@@ -518,7 +518,8 @@ def test_nan_stops_with_step_range(nan_run):
 @pytest.mark.parametrize("sig,code,every,when", [(signal.SIGINT, 130, 800, "compiled a chunk"),
                                                  pytest.param(signal.SIGTERM, 143, 400, "compiled a chunk",
                                                               marks=pytest.mark.slow),
-                                                 (signal.SIGINT, 130, 800, "d2ac-jax")],
+                                                 pytest.param(signal.SIGINT, 130, 800, "d2ac-jax",
+                                                              marks=pytest.mark.slow)],
                          ids=["SIGINT", "SIGTERM", "SIGINT-early"])
 def test_signal_checkpoints_and_resumes(cache_dir, tmp_path, sig, code, every, when):
     out = str(tmp_path / "run")
@@ -578,7 +579,8 @@ def test_alongside_run_equals_run_evaluating_between_chunks(straight, tmp_path):
     assert summary(out)["eval_return"] == summary(straight[0])["eval_return"]
 
 
-@pytest.mark.parametrize("resumed", [[], pytest.param(["--set", "eval_alongside=false"], marks=pytest.mark.slow)],
+@pytest.mark.parametrize("resumed", [pytest.param([], marks=pytest.mark.slow),
+                                     pytest.param(["--set", "eval_alongside=false"], marks=pytest.mark.slow)],
                          ids=["alongside", "between-chunks"])
 def test_alongside_evaluation_due_at_a_stop_runs_after_the_resume(cache_dir, tmp_path, resumed):
     """An evaluation due when --time-limit stops the run is not checkpointed half-done: the resumed

@@ -45,6 +45,7 @@ def test_overlapping_evaluations_ride_together_and_equal_those_between_chunks(ov
     assert "riding" not in restore(along, N)[1]
 
 
+@pytest.mark.slow  # 20 s; riders at a checkpoint resume exactly in the test above
 def test_a_stop_right_after_a_checkpoint_holding_riders_resumes_to_the_same_rows(overlapping, tmp_path):
     """A checkpoint every chunk: the time limit stops the run at the step just saved with an
     evaluation riding; the stop logs it, keeps that checkpoint, and the resume makes it again."""

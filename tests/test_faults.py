@@ -21,8 +21,8 @@ import pytest
 
 from d2ac_jax.checkpoint import Checkpointer
 from d2ac_jax.run_log import read_jsonl
-from test_cli import (HALF, N, NO_TB, REPO, TINY, assert_one_line_error, cache_dir, ckpt_steps, cli,  # noqa: F401
-                      sub_env, summary)
+from test_cli import (HALF, N, NO_TB, REPO, TINY, _damage_middle, _state_files, assert_one_line_error,  # noqa: F401
+                      cache_dir, ckpt_steps, cli, sub_env, summary)
 
 
 def _files(directory):
@@ -265,16 +265,20 @@ def test_first_signal_answers_at_once_and_the_run_stops_after_its_chunk(cache_di
     assert f"checkpoint ({name}) at env step 1400" in err and f"stopped by {name}" in err
 
 
-def test_second_signal_stops_at_once_without_saving_and_the_run_resumes(cache_dir, tmp_path):
-    out = tmp_path / "run"
-    proc, watchdog = _start(cache_dir, out, script=BLOCKING_CLI)
-    head = _read_until(proc, "BLOCK start")
+def _two_sigints(proc, watchdog, head, gap):
+    """SIGINT, ``gap`` s, SIGINT; ``(lines, err, sent)``: the timed stderr lines, their text, when the second went."""
     proc.send_signal(signal.SIGINT)
-    time.sleep(0.3)
+    time.sleep(gap)
     sent = time.monotonic()
     proc.send_signal(signal.SIGINT)
     lines = _finish(proc, watchdog, head)
-    err = "\n".join(t for _, t in lines)
+    return lines, "\n".join(t for _, t in lines), sent
+
+
+def test_second_signal_stops_at_once_without_saving_and_the_run_resumes(cache_dir, tmp_path):
+    out = tmp_path / "run"
+    proc, watchdog = _start(cache_dir, out, script=BLOCKING_CLI)
+    lines, err, sent = _two_sigints(proc, watchdog, _read_until(proc, "BLOCK start"), 0.3)
     assert proc.returncode == 130, err
     assert "BLOCK end" not in err and lines[-1][0] - sent < 2.0, err  # out while the computation still ran
     _assert_clean(err)
@@ -300,12 +304,7 @@ def test_two_signals_at_any_moment_exit_130_cleanly(cache_dir, tmp_path, delay, 
     proc, watchdog = _start(cache_dir, out, extra=["--set", "eval_alongside=true"] if alongside else [])
     head = _read_until(proc, "d2ac-jax")
     time.sleep(delay)
-    proc.send_signal(signal.SIGINT)
-    time.sleep(0.15)
-    sent = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    lines = _finish(proc, watchdog, head)
-    err = "\n".join(t for _, t in lines)
+    lines, err, sent = _two_sigints(proc, watchdog, head, 0.15)
     assert proc.returncode == 130, err
     _assert_clean(err)
     assert lines[-1][1].startswith("SIGINT again: stopped now without saving"), err
@@ -317,24 +316,14 @@ def test_two_signals_at_any_moment_exit_130_cleanly(cache_dir, tmp_path, delay, 
 
 # ---------------------------------------------------------------------------------------------- damaged checkpoints
 
-def _flip_middle(path):
-    n = os.path.getsize(path)
-    with open(path, "r+b") as f:
-        f.seek(n // 2)
-        data = f.read(16)
-        f.seek(n // 2)
-        f.write(bytes(b ^ 0xFF for b in data))
-
-
 def _largest_state_file(step_dir):
-    files = [os.path.join(r, f) for r, _, fs in os.walk(os.path.join(step_dir, "state")) for f in fs]
-    return max(files, key=os.path.getsize)
+    return max(_state_files(step_dir), key=os.path.getsize)
 
 
 def test_resume_skips_a_damaged_latest_checkpoint_and_keeps_its_files(run_copy, base_run):
     run = str(run_copy)
     ckpt_dir = os.path.join(run, "checkpoints")
-    _flip_middle(_largest_state_file(os.path.join(ckpt_dir, "1800")))
+    _damage_middle(_largest_state_file(os.path.join(ckpt_dir, "1800")))
     damaged = _files(os.path.join(ckpt_dir, "1800"))
     rc, err = cli(["--resume", run, "--total-steps", N] + NO_TB)
     assert rc == 0, err

@@ -100,9 +100,10 @@ def _odd_runs(updates_per_step: int, policy_delay: int):
 
 
 # (3, 2) is the paper programs' case in small (13 updates, policy_delay 2: phases alternate); the
-# other two (several phases; fewer updates than policy_delay) run with make test-all.
+# other two: several phases, fewer updates than policy_delay. All run with make test-all (30 s
+# each); test_actor_steps_every_policy_delay_critic_steps keeps the schedule in make test.
 @pytest.mark.parametrize("updates_per_step,policy_delay", [
-    (3, 2), pytest.param(5, 3, marks=pytest.mark.slow), pytest.param(2, 3, marks=pytest.mark.slow)])
+    pytest.param(*case, marks=pytest.mark.slow) for case in ((3, 2), (5, 3), (2, 3))])
 def test_switched_schedule_is_agent_updates_cond_schedule(updates_per_step, policy_delay):
     """Per run, unbatched: the switch on the phase gives the state of agent.update's cond, over
     iterations that start on every phase (3 x 2: phases 0, 1, 0; 5 x 3: 0, 2, 1; 2 x 3: 0, 2, 1,
