@@ -64,6 +64,9 @@ SDR_LAWS = ("send", "arrival", "hindsight")
 # A window whose action's consequence cannot arrive before the episode ends: target on k = 0
 # ("fallback", the official code) or left out of the critic loss ("drop", as BPQL's windows).
 SDR_UNAPPLIED = ("fallback", "drop")
+# What each k-step target sums: the single reward r_{t+k} with gamma^k (the official code), or
+# the rewards of rows t..t+k with the bootstrap at o_{t+k+1} ("nstep", the delayed env's return).
+SDR_RETURNS = ("single", "nstep")
 
 
 def history_lengths(spec: AlgorithmSpec, total_delay: delays_lib.DelayDistribution) -> tuple[int, int]:
@@ -99,6 +102,7 @@ class LearnerConfig:
     target_dtype: str = "float32"
     sdr_law: str = "send"
     sdr_unapplied: str = "fallback"
+    sdr_return: str = "single"
 
     def _validate_learner(self):
         if self.algo not in ALGORITHMS:
@@ -114,9 +118,13 @@ class LearnerConfig:
         if self.sdr_unapplied not in SDR_UNAPPLIED:
             raise ConfigError(f"sdr_unapplied: unknown {self.sdr_unapplied!r}; "
                               f"choose one of {', '.join(SDR_UNAPPLIED)}")
-        if not ALGORITHMS[self.algo].sdr and (self.sdr_law, self.sdr_unapplied) != ("send", "fallback"):
+        if self.sdr_return not in SDR_RETURNS:
+            raise ConfigError(f"sdr_return: unknown {self.sdr_return!r}; choose one of {', '.join(SDR_RETURNS)}")
+        sdr_keys = (self.sdr_law, self.sdr_unapplied, self.sdr_return)
+        if not ALGORITHMS[self.algo].sdr and sdr_keys != ("send", "fallback", "single"):
             with_sdr = ", ".join(name for name, spec in ALGORITHMS.items() if spec.sdr)
-            raise ConfigError(f"sdr_law/sdr_unapplied: {self.algo} has no SDR target; they apply to {with_sdr}")
+            raise ConfigError(f"sdr_law/sdr_unapplied/sdr_return: {self.algo} has no SDR target; "
+                              f"they apply to {with_sdr}")
         _positive(self, "critic_lr", "policy_lr", "alpha_lr", "policy_delay", "td_bound", "target_noise_clip")
         _non_negative(self, "loss_stabiliser")
         if not self.hidden or any(h < 1 for h in self.hidden):

@@ -23,6 +23,14 @@ row's ``action_lag`` (:func:`hindsight_mass`). A window whose mass all lies
 past the episode end holds an action whose consequence never arrived: its
 target falls back to k = 0 (the paper table's runs), or the window is dropped
 from the critic loss (``sdr_unapplied: drop``, see :func:`mixture_weights`).
+
+What each k-step target sums (``sdr_return``): ``single``, the official code's
+``y_k`` above; ``nstep``, the discounted rewards of rows ``0..k`` and the
+bootstrap one step after row k (:func:`nstep_targets`), i.e. the (k+1)-step
+return of the delayed env, so every ``y_k`` estimates the same value and the
+law only trades bias for variance. Under ``nstep`` the mass past an episode
+end moves onto the end row, whose target is then the episode's exact tail
+(:func:`truncated_weights`), instead of being renormalised away.
 Everything here is for ONE window; vmap over the batch.
 """
 
@@ -31,7 +39,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-__all__ = ["episode_mask", "mixture_weights", "sdr_weights", "hindsight_mass", "step_targets", "sdr_target"]
+__all__ = ["episode_mask", "mixture_weights", "truncated_weights", "sdr_weights", "hindsight_mass",
+           "step_targets", "nstep_targets", "sdr_target"]
 
 
 def episode_mask(episode_ends: jax.Array, dtype=jnp.float32) -> jax.Array:
@@ -52,6 +61,24 @@ def mixture_weights(episode_ends: jax.Array, mass: jax.Array) -> tuple[jax.Array
     fallback = jnp.zeros_like(mass).at[0].set(1.0)
     weights = jnp.where(arrived, w / jnp.where(arrived, total, 1.0), fallback)
     return weights, arrived.astype(mass.dtype)
+
+
+def truncated_weights(episode_ends: jax.Array, mass: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(weights [K+1], arrived [])`` for ``nstep`` targets: the mass past the first episode end moves onto it.
+
+    With ``e`` the first row that ends the episode (the last row if none does),
+    ``w_k = mass_k`` for ``k < e``, ``w_e = sum_{j>=e} mass_j``, 0 after. An
+    all-zero ``mass`` (hindsight: a_t's consequence never arrived) is one-hot at
+    ``e``. ``arrived`` is as in :func:`mixture_weights`.
+    """
+    valid = episode_mask(episode_ends, mass.dtype)  # 1 on rows 0..e
+    k = jnp.arange(mass.shape[0])
+    end = jnp.sum(valid) - 1.0  # e: rows 0..e are in the first episode
+    at_end = (k == end).astype(mass.dtype)
+    total = jnp.sum(mass)
+    tail = jnp.where(total > 0, jnp.sum(mass * (k >= end)), 1.0)
+    weights = mass * (k < end) + tail * at_end
+    return weights / jnp.where(total > 0, total, 1.0), (jnp.sum(mass * valid) > 0).astype(mass.dtype)
 
 
 def sdr_weights(episode_ends: jax.Array, pmf: jax.Array) -> jax.Array:
@@ -79,6 +106,17 @@ def step_targets(rewards: jax.Array, terminals: jax.Array, next_values: jax.Arra
     k = jnp.arange(rewards.shape[0])
     discount = jnp.asarray(gamma, rewards.dtype) ** jnp.maximum(k, 1).astype(rewards.dtype)
     return rewards + discount * (1.0 - terminals.astype(rewards.dtype)) * next_values
+
+
+def nstep_targets(rewards: jax.Array, terminals: jax.Array, next_values: jax.Array,
+                  gamma: float | jax.Array) -> jax.Array:
+    """(k+1)-step returns ``y_k = sum_{i<=k} gamma^i r_i + gamma^(k+1) (1 - terminal_k) v_k``, ``[K+1]``.
+
+    Rows past an episode end carry garbage; the weights must put no mass there.
+    """
+    k = jnp.arange(rewards.shape[0]).astype(rewards.dtype)
+    discount = jnp.asarray(gamma, rewards.dtype) ** k
+    return jnp.cumsum(discount * rewards) + discount * gamma * (1.0 - terminals.astype(rewards.dtype)) * next_values
 
 
 def sdr_target(rewards: jax.Array, terminals: jax.Array, episode_ends: jax.Array, next_values: jax.Array,

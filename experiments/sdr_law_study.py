@@ -1,14 +1,14 @@
-"""Which SDR target law learns best: ``sdr_law`` x ``sdr_unapplied`` x envs x delays x seeds.
+"""Which SDR target learns best: ``sdr_law`` x ``sdr_unapplied`` x ``sdr_return`` x envs x delays x seeds.
 
     python experiments/sdr_law_study.py --out results/sdr_law --envs hopper \\
-        --variants hindsight/drop,send/drop,arrival/drop,hindsight/fallback,send/fallback
+        --variants send/fallback,arrival/fallback,arrival/fallback/nstep
     python experiments/sdr_law_study.py --out results/sdr_law --table-only
 
-Each (env, law, unapplied-window handling) is ONE training program, its four
+Each (env, law, unapplied-window handling, return) is ONE training program, its four
 delays x four seeds side by side (``python -m d2ac_jax.train --delays ...``),
 at the configs' wide layout (4096 envs x 204 updates per vector step) for
 2.04e5 updates per run, evaluated every chunk. Finished run directories
-(``OUT/<env>_<law>_<unapplied>``) are skipped and unfinished ones resumed, so
+(``OUT/<env>_<law>_<unapplied>[_nstep]``) are skipped and unfinished ones resumed, so
 the script can be run again after a stop. ``--quick`` is a CPU smoke run.
 
 The table (``OUT/RESULTS.md``) gives the final evaluation return, mean +/-
@@ -29,7 +29,7 @@ import sys
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
-from d2ac_jax.config import SDR_LAWS, SDR_UNAPPLIED  # noqa: E402
+from d2ac_jax.config import SDR_LAWS, SDR_RETURNS, SDR_UNAPPLIED  # noqa: E402
 from d2ac_jax.evaluation import mean_and_sem  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
 from d2ac_jax.run_log import read_jsonl  # noqa: E402
@@ -45,13 +45,15 @@ QUICK = ["--num-envs", "8", "--set", "updates_per_step=1", "--set", "log_every=4
 
 
 def parse_variants(text: str) -> list[str]:
+    """``LAW/HANDLING[/RETURN]`` items; RETURN ``single`` (the default) is left out of the label."""
     out = []
     for v in text.split(","):
-        law, _, unapplied = v.strip().partition("/")
-        if law not in SDR_LAWS or unapplied not in SDR_UNAPPLIED:
-            raise SystemExit(f"error: variant {v!r} is not LAW/HANDLING with LAW in {', '.join(SDR_LAWS)} "
-                             f"and HANDLING in {', '.join(SDR_UNAPPLIED)}")
-        out.append(f"{law}/{unapplied}")
+        law, unapplied, *rest = v.strip().split("/") + [""]
+        ret = rest[0] or "single"
+        if law not in SDR_LAWS or unapplied not in SDR_UNAPPLIED or ret not in SDR_RETURNS or len(rest) > 2:
+            raise SystemExit(f"error: variant {v!r} is not LAW/HANDLING[/RETURN] with LAW in {', '.join(SDR_LAWS)}, "
+                             f"HANDLING in {', '.join(SDR_UNAPPLIED)} and RETURN in {', '.join(SDR_RETURNS)}")
+        out.append(f"{law}/{unapplied}" + ("" if ret == "single" else f"/{ret}"))
     return out
 
 
@@ -69,12 +71,12 @@ def train(out: str, env: str, variant: str, flags: list[str], seeds: int) -> int
     if finished(directory):
         print(f"== {os.path.basename(directory)}: finished, skipped", flush=True)
         return 0
-    law, unapplied = variant.split("/")
+    law, unapplied, *rest = variant.split("/")
     if os.path.isdir(os.path.join(directory, "checkpoints")):
         cmd = ["--resume", directory]
     else:
         cmd = ["--env", env, "--delays", ",".join(DELAYS), "--seeds", str(seeds), "--set", f"sdr_law={law}",
-               "--set", f"sdr_unapplied={unapplied}", *flags, "--out", directory]
+               "--set", f"sdr_unapplied={unapplied}", "--set", f"sdr_return={rest[0] if rest else 'single'}", *flags, "--out", directory]
     print(f"== {os.path.basename(directory)}: {' '.join(cmd)}", flush=True)
     return subprocess.call([sys.executable, "-m", "d2ac_jax.train", *cmd])
 
@@ -110,7 +112,7 @@ def table(out: str, envs: list[str], variants: list[str], references: dict[str, 
         if not have:
             continue
         stats = {v: {d: mean_and_sem(r) for d, r in final_returns(dirs[v]).items()} for v in have}
-        lines += [f"### {env}", "", "| variant (law/unapplied) | " + " | ".join(DELAYS) + " |",
+        lines += [f"### {env}", "", "| variant (law/unapplied[/return]) | " + " | ".join(DELAYS) + " |",
                   "|---|" + "---|" * len(DELAYS)]
         for v in have:
             row = []
@@ -174,7 +176,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="results/sdr_law")
     parser.add_argument("--envs", default="hopper,walker2d")
-    parser.add_argument("--variants", default="hindsight/drop,arrival/drop,send/drop,send/fallback")
+    parser.add_argument("--variants", default="send/fallback,arrival/fallback,hindsight/fallback")
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--quick", action="store_true", help="CPU smoke sizes (toy env unless --envs says)")
     parser.add_argument("--table-only", action="store_true")
@@ -199,7 +201,7 @@ def main(argv=None) -> int:
             for v in variants:
                 rc = max(rc, train(args.out, env, v, flags, args.seeds))
     all_variants = sorted({v for v in variants} | {
-        "/".join(name.split("_", 1)[1].rsplit("_", 1)) for name in os.listdir(args.out)
+        name.split("_", 1)[1].replace("_", "/") for name in os.listdir(args.out)
         if os.path.isdir(os.path.join(args.out, name)) and name.split("_", 1)[0] in envs})
     for env in envs:
         figure(args.out, env, all_variants, references)

@@ -95,6 +95,7 @@ def make_agent(config: AgentConfig) -> Agent:
     alpha_tx = optax.adam(config.alpha_lr)
     target_entropy = config.entropy_target
     augmented = config.history_size > 0
+    nstep = spec.sdr and config.sdr_return == "nstep"
 
     def augment(obs: jax.Array, history: jax.Array | None, n: int) -> jax.Array:
         """``obs`` [..., obs_dim] with the newest ``n`` actions of ``history`` [..., M, act] appended."""
@@ -205,12 +206,14 @@ def make_agent(config: AgentConfig) -> Agent:
         """SDR mixture weights ``[B, window]`` and whether a_t's consequence arrived in-episode ``[B]``.
 
         ``send``/``arrival``: ``state.pmf`` (that law, padded); ``hindsight``: the
-        true row, from the batch's ``action_lag`` (``sdr.hindsight_mass``).
+        true row, from the batch's ``action_lag`` (``sdr.hindsight_mass``). Under
+        ``sdr_return: nstep`` the mass past an episode end sits on its last row.
         """
+        weigh = sdr.truncated_weights if nstep else sdr.mixture_weights
         if spec.sdr and config.sdr_law == "hindsight":
             mass = jax.vmap(sdr.hindsight_mass)(batch["action_lag"])
-            return jax.vmap(sdr.mixture_weights)(batch["episode_end"], mass)
-        return jax.vmap(sdr.mixture_weights, in_axes=(0, None))(batch["episode_end"], state.pmf)
+            return jax.vmap(weigh)(batch["episode_end"], mass)
+        return jax.vmap(weigh, in_axes=(0, None))(batch["episode_end"], state.pmf)
 
     def critic_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         if spec.aligned_critic:
@@ -240,7 +243,7 @@ def make_agent(config: AgentConfig) -> Agent:
             else:
                 next_return = jnp.min(next_mean, axis=0)
             next_value = (next_return - alpha * next_log_prob).reshape((b, w))
-            step_y = jax.vmap(sdr.step_targets, in_axes=(0, 0, 0, None))(
+            step_y = jax.vmap(sdr.nstep_targets if nstep else sdr.step_targets, in_axes=(0, 0, 0, None))(
                 batch["reward"], batch["terminal"], next_value, config.gamma)
             weights, arrived = target_weights(state, batch)
             target = jax.lax.stop_gradient(jnp.sum(weights * step_y, axis=1))
