@@ -6,15 +6,15 @@
 
 Each (env, law, unapplied-window handling, return) is ONE training program, its four
 delays x four seeds side by side (``python -m d2ac_jax.train --delays ...``),
-at the configs' wide layout (4096 envs x 204 updates per vector step) for
-2.04e5 updates per run, evaluated every chunk. Finished run directories
-(``OUT/<env>_<law>_<unapplied>[_nstep]``) are skipped and unfinished ones resumed, so
+at the configs' wide layout (4096 envs x 204 updates per vector step; another
+with ``--layout NxU``) for 2.04e5 updates per run, evaluated every chunk. Finished run directories
+(``OUT/<env>_<law>_<unapplied>[_nstep][_<layout>]``) are skipped and unfinished ones resumed, so
 the script can be run again after a stop. ``--quick`` is a CPU smoke run.
 
-The table (``OUT/RESULTS.md``) gives the final evaluation return, mean +/-
-s.e.m. over seeds, per env, delay and variant, the best within one s.e.m. in
-bold, and each variant's margin over ``send/fallback`` (the paper's target)
-against the combined s.e.m.; ``curves_<env>.png`` has one panel per delay.
+The tables (``OUT/RESULTS.md``) give the final evaluation return and the mean
+of each seed's last 3 evaluations, mean +/- s.e.m. over seeds, per env, delay
+and variant, the best within one s.e.m. in bold, and each variant's final
+margin over ``send/fallback`` (the paper's target) against the combined s.e.m.; ``curves_<env>.png`` has one panel per delay.
 """
 
 from __future__ import annotations
@@ -36,9 +36,23 @@ from d2ac_jax.run_log import read_jsonl  # noqa: E402
 
 DELAYS = ("gamma", "uniform", "double_gaussian", "constant:5")
 BASELINE = "send/fallback"
-# 14 warm-up iterations (the SDR window) + 10 chunks of 100 iterations x 4096 env steps.
-WIDE = ["--num-envs", "4096", "--set", "updates_per_step=204", "--set", "log_every=409600",
-        "--total-steps", "4153344", "--eval-every", "400000"]
+LATE = 3  # evaluations averaged in the second table: steadier than the final one alone
+LAYOUT = "4096x204"  # the configs' wide layout
+UPDATES = 204_000  # per run, in 10 chunks, each followed by an evaluation
+
+
+def layout_flags(layout: str) -> list[str]:
+    """Train flags for ``NxU``: N envs x U updates per vector step, 10 chunks of about UPDATES / 10 updates."""
+    try:
+        n, u = (int(x) for x in layout.split("x"))
+        assert n > 0 and u > 0
+    except (ValueError, AssertionError):
+        raise SystemExit(f"error: --layout {layout!r} is not NxU with positive integers (e.g. 1024x51)") from None
+    chunk = max(1, round(UPDATES / 10 / u))  # iterations
+    return ["--num-envs", str(n), "--set", f"updates_per_step={u}", "--set", f"log_every={chunk * n}",
+            "--total-steps", str(10 * chunk * n), "--eval-every", str(chunk * n)]
+
+
 QUICK = ["--num-envs", "8", "--set", "updates_per_step=1", "--set", "log_every=400", "--total-steps", "1200",
          "--eval-every", "400", "--set", "hidden=[16]", "--set", "warmup_steps=100", "--set", "buffer_size=2000",
          "--set", "batch_size=16", "--set", "episode_length=50", "--set", "eval_episodes=2"]
@@ -48,17 +62,19 @@ def parse_variants(text: str) -> list[str]:
     """``LAW/HANDLING[/RETURN]`` items; RETURN ``single`` (the default) is left out of the label."""
     out = []
     for v in text.split(","):
-        law, unapplied, *rest = v.strip().split("/") + [""]
-        ret = rest[0] or "single"
-        if law not in SDR_LAWS or unapplied not in SDR_UNAPPLIED or ret not in SDR_RETURNS or len(rest) > 2:
+        parts = v.strip().split("/")
+        law, unapplied, ret = (parts + ["single"])[:3] if len(parts) in (2, 3) else ("", "", "")
+        if law not in SDR_LAWS or unapplied not in SDR_UNAPPLIED or ret not in SDR_RETURNS:
             raise SystemExit(f"error: variant {v!r} is not LAW/HANDLING[/RETURN] with LAW in {', '.join(SDR_LAWS)}, "
                              f"HANDLING in {', '.join(SDR_UNAPPLIED)} and RETURN in {', '.join(SDR_RETURNS)}")
         out.append(f"{law}/{unapplied}" + ("" if ret == "single" else f"/{ret}"))
     return out
 
 
-def run_dir(out: str, env: str, variant: str) -> str:
-    return os.path.join(out, f"{env}_{variant.replace('/', '_')}")
+def run_dir(out: str, env: str, variant: str, layout: str = LAYOUT) -> str:
+    """``OUT/<env>_<law>_<unapplied>[_nstep][_<layout>]``, the layout named when it is not the wide one."""
+    suffix = "" if layout == LAYOUT else f"_{layout}"
+    return os.path.join(out, f"{env}_{variant.replace('/', '_')}{suffix}")
 
 
 def finished(directory: str) -> bool:
@@ -66,8 +82,8 @@ def finished(directory: str) -> bool:
     return os.path.exists(path) and json.load(open(path)).get("finished", False)
 
 
-def train(out: str, env: str, variant: str, flags: list[str], seeds: int) -> int:
-    directory = run_dir(out, env, variant)
+def train(out: str, env: str, variant: str, flags: list[str], seeds: int, layout: str = LAYOUT) -> int:
+    directory = run_dir(out, env, variant, layout)
     if finished(directory):
         print(f"== {os.path.basename(directory)}: finished, skipped", flush=True)
         return 0
@@ -81,14 +97,17 @@ def train(out: str, env: str, variant: str, flags: list[str], seeds: int) -> int
     return subprocess.call([sys.executable, "-m", "d2ac_jax.train", *cmd])
 
 
-def final_returns(directory: str) -> dict[str, list[float]]:
-    """delay -> the seeds' returns at the last evaluation."""
+def final_returns(directory: str, last: int = 1) -> dict[str, list[float]]:
+    """delay -> each seed's return averaged over its ``last`` evaluations (1: the final one)."""
     rows = read_jsonl(os.path.join(directory, "eval.jsonl"))
-    last = max(r["env_steps"] for r in rows)
-    out: dict[str, list[float]] = {}
+    steps = sorted({r["env_steps"] for r in rows})[-last:]
+    per: dict[tuple[str, int], list[float]] = {}
     for r in rows:
-        if r["env_steps"] == last:
-            out.setdefault(r["delay"], []).append(r["return_mean"])
+        if r["env_steps"] in steps:
+            per.setdefault((r["delay"], r["seed"]), []).append(r["return_mean"])
+    out: dict[str, list[float]] = {}
+    for (delay, _), values in sorted(per.items()):
+        out.setdefault(delay, []).append(sum(values) / len(values))
     return out
 
 
@@ -104,6 +123,26 @@ def run_dirs(out: str, env: str, variants: list[str], references: dict[str, str]
     return {v: d for v, d in dirs.items() if os.path.exists(os.path.join(d, "eval.jsonl"))}
 
 
+def stats_table(header: str, dirs: dict[str, str], stats: dict) -> list[str]:
+    """One markdown table: a row per variant, ``mean ± sem`` per delay, bold within one s.e.m. of the best."""
+    have = list(dirs)
+    lines = [f"| {header} | " + " | ".join(DELAYS) + " |", "|---|" + "---|" * len(DELAYS)]
+    for v in have:
+        row = []
+        for d in DELAYS:
+            if d not in stats[v]:
+                row.append("-")
+                continue
+            best = max(stats[u][d][0] for u in have if d in stats[u])
+            best_sem = next(stats[u][d][1] for u in have if d in stats[u] and stats[u][d][0] == best)
+            m, s = stats[v][d]
+            row.append(cell(m, s, m >= best - best_sem))
+        steps = json.load(open(os.path.join(dirs[v], "summary.json"))).get("updates", "?")
+        lines.append(f"| {v}{'' if finished(dirs[v]) else f' (unfinished, {steps} updates)'} | "
+                     + " | ".join(row) + " |")
+    return lines
+
+
 def table(out: str, envs: list[str], variants: list[str], references: dict[str, str]) -> str:
     lines = []
     for env in envs:
@@ -112,25 +151,14 @@ def table(out: str, envs: list[str], variants: list[str], references: dict[str, 
         if not have:
             continue
         stats = {v: {d: mean_and_sem(r) for d, r in final_returns(dirs[v]).items()} for v in have}
-        lines += [f"### {env}", "", "| variant (law/unapplied[/return]) | " + " | ".join(DELAYS) + " |",
-                  "|---|" + "---|" * len(DELAYS)]
-        for v in have:
-            row = []
-            for d in DELAYS:
-                if d not in stats[v]:
-                    row.append("-")
-                    continue
-                best = max(stats[u][d][0] for u in have if d in stats[u])
-                best_sem = next(stats[u][d][1] for u in have if d in stats[u] and stats[u][d][0] == best)
-                m, s = stats[v][d]
-                row.append(cell(m, s, m >= best - best_sem))
-            steps = json.load(open(os.path.join(dirs[v], "summary.json"))).get("updates", "?")
-            lines.append(f"| {v}{'' if finished(dirs[v]) else f' (unfinished, {steps} updates)'} | "
-                         + " | ".join(row) + " |")
-        base = next((v for v in have if v.startswith(BASELINE)), None)
+        late = {v: {d: mean_and_sem(r) for d, r in final_returns(dirs[v], LATE).items()} for v in have}
+        lines += [f"### {env}", "", *stats_table("variant (law/unapplied[/return])", dirs, stats), ""]
+        lines += [f"Mean of each seed's last {LATE} evaluations:", "",
+                  *stats_table(f"variant, last {LATE}", dirs, late)]
+        base = BASELINE if BASELINE in have else next((v for v in have if v.startswith(BASELINE + " ")), None)
         if base is not None:
-            lines += ["", f"Margin over {base} (difference of means / combined s.e.m.; > 1: ahead):", "",
-                      "| variant | " + " | ".join(DELAYS) + " |", "|---|" + "---|" * len(DELAYS)]
+            lines += ["", f"Final return's margin over {base} (difference of means / combined s.e.m.; "
+                      "> 1: ahead):", "", "| variant | " + " | ".join(DELAYS) + " |", "|---|" + "---|" * len(DELAYS)]
             for v in have:
                 if v == base:
                     continue
@@ -178,6 +206,9 @@ def main(argv=None) -> int:
     parser.add_argument("--envs", default="hopper,walker2d")
     parser.add_argument("--variants", default="send/fallback,arrival/fallback,hindsight/fallback")
     parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--layout", default=LAYOUT, metavar="NxU",
+                        help=f"envs x updates per vector step, {UPDATES:,} updates per run (default {LAYOUT}); "
+                             "other layouts' run directories end in _NxU")
     parser.add_argument("--quick", action="store_true", help="CPU smoke sizes (toy env unless --envs says)")
     parser.add_argument("--table-only", action="store_true")
     parser.add_argument("--reference", action="append", default=[], metavar="ENV:LABEL=DIR",
@@ -196,10 +227,10 @@ def main(argv=None) -> int:
     os.makedirs(args.out, exist_ok=True)
     rc = 0
     if not args.table_only:
-        flags = args.train_flags or (QUICK if args.quick else WIDE)
+        flags = args.train_flags or (QUICK if args.quick else layout_flags(args.layout))
         for env in envs:
             for v in variants:
-                rc = max(rc, train(args.out, env, v, flags, args.seeds))
+                rc = max(rc, train(args.out, env, v, flags, args.seeds, args.layout))
     all_variants = sorted({v for v in variants} | {
         name.split("_", 1)[1].replace("_", "/") for name in os.listdir(args.out)
         if os.path.isdir(os.path.join(args.out, name)) and name.split("_", 1)[0] in envs})
