@@ -8,7 +8,7 @@ Each (env, law, unapplied-window handling, return) is ONE training program, its 
 delays x four seeds side by side (``python -m d2ac_jax.train --delays ...``),
 at the configs' wide layout (4096 envs x 204 updates per vector step; another
 with ``--layout NxU``) for 2.04e5 updates per run, evaluated every chunk. Finished run directories
-(``OUT/<env>_<law>_<unapplied>[_nstep][_<layout>]``) are skipped and unfinished ones resumed, so
+(``OUT/<env>_<law>_<unapplied>[_nstep][_<layout>][_<tag>]``) are skipped and unfinished ones resumed, so
 the script can be run again after a stop. ``--quick`` is a CPU smoke run.
 
 The tables (``OUT/RESULTS.md``) give the final evaluation return and the mean
@@ -23,6 +23,7 @@ import argparse
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -71,10 +72,16 @@ def parse_variants(text: str) -> list[str]:
     return out
 
 
-def run_dir(out: str, env: str, variant: str, layout: str = LAYOUT) -> str:
-    """``OUT/<env>_<law>_<unapplied>[_nstep][_<layout>]``, the layout named when it is not the wide one."""
-    suffix = "" if layout == LAYOUT else f"_{layout}"
-    return os.path.join(out, f"{env}_{variant.replace('/', '_')}{suffix}")
+def run_dir(out: str, env: str, variant: str, suffix: str = "") -> str:
+    """``OUT/<env>_<law>_<unapplied>[_nstep][_<suffix>]``."""
+    return os.path.join(out, f"{env}_{variant.replace('/', '_')}{'_' + suffix if suffix else ''}")
+
+
+def run_suffix(layout: str, tag: str) -> str:
+    """What names a run's layout (when not the wide one) and extra flags (``--tag``) in its directory."""
+    if tag and not re.fullmatch(r"[A-Za-z0-9.+-]+", tag):
+        raise SystemExit(f"error: --tag {tag!r}: use letters, digits, '.', '+' and '-' only")
+    return "_".join(p for p in ("" if layout == LAYOUT else layout, tag) if p)
 
 
 def finished(directory: str) -> bool:
@@ -82,8 +89,8 @@ def finished(directory: str) -> bool:
     return os.path.exists(path) and json.load(open(path)).get("finished", False)
 
 
-def train(out: str, env: str, variant: str, flags: list[str], seeds: int, layout: str = LAYOUT) -> int:
-    directory = run_dir(out, env, variant, layout)
+def train(out: str, env: str, variant: str, flags: list[str], seeds: int, suffix: str = "") -> int:
+    directory = run_dir(out, env, variant, suffix)
     if finished(directory):
         print(f"== {os.path.basename(directory)}: finished, skipped", flush=True)
         return 0
@@ -214,7 +221,9 @@ def main(argv=None) -> int:
     parser.add_argument("--reference", action="append", default=[], metavar="ENV:LABEL=DIR",
                         help="a finished run directory of the same delays and seeds to put beside the variants "
                              "(e.g. the paper table's send/fallback runs); repeatable")
-    parser.add_argument("train_flags", nargs="*", help="after --: flags for d2ac_jax.train instead of the wide layout")
+    parser.add_argument("--tag", default="", help="names runs trained with extra flags (after --) in their directories")
+    parser.add_argument("train_flags", nargs="*", help="after --: more flags for d2ac_jax.train, after the layout's "
+                                                       "(e.g. -- --set critic_lr=3e-4); needs --tag")
     args = parser.parse_args(argv)
     envs = args.envs.split(",")
     variants = parse_variants(args.variants)
@@ -227,10 +236,13 @@ def main(argv=None) -> int:
     os.makedirs(args.out, exist_ok=True)
     rc = 0
     if not args.table_only:
-        flags = args.train_flags or (QUICK if args.quick else layout_flags(args.layout))
+        if args.train_flags and not args.tag:
+            raise SystemExit("error: extra train flags need --tag NAME, so their runs get their own directories")
+        suffix = run_suffix(args.layout, args.tag)
+        flags = (QUICK if args.quick else layout_flags(args.layout)) + args.train_flags
         for env in envs:
             for v in variants:
-                rc = max(rc, train(args.out, env, v, flags, args.seeds, args.layout))
+                rc = max(rc, train(args.out, env, v, flags, args.seeds, suffix))
     all_variants = sorted({v for v in variants} | {
         name.split("_", 1)[1].replace("_", "/") for name in os.listdir(args.out)
         if os.path.isdir(os.path.join(args.out, name)) and name.split("_", 1)[0] in envs})

@@ -36,7 +36,11 @@ def test_layouts_train_ten_chunks_of_about_the_same_updates(layout):
 
 def test_run_directories_name_other_layouts():
     assert sdr_law_study.run_dir("o", "hopper", "send/fallback") == os.path.join("o", "hopper_send_fallback")
-    assert sdr_law_study.run_dir("o", "hopper", "arrival/fallback/nstep", "1024x51") == \
-        os.path.join("o", "hopper_arrival_fallback_nstep_1024x51")
+    suffix = sdr_law_study.run_suffix("1024x51", "lr3e-4")
+    assert sdr_law_study.run_dir("o", "hopper", "arrival/fallback/nstep", suffix) == \
+        os.path.join("o", "hopper_arrival_fallback_nstep_1024x51_lr3e-4")
+    assert sdr_law_study.run_suffix(sdr_law_study.LAYOUT, "") == ""
+    with pytest.raises(SystemExit, match="--tag"):
+        sdr_law_study.run_suffix("1024x51", "a_b")
     with pytest.raises(SystemExit, match="NxU"):
         sdr_law_study.layout_flags("1024")
