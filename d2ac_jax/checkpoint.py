@@ -229,11 +229,16 @@ class Checkpointer:
             self._manager.save(step, args=ocp.args.Composite(**items, meta=ocp.args.JsonSave(meta)), force=True)
             self._manager.wait_until_finished()
         except Exception as e:  # tensorstore and orbax wrap OS errors in several types
+            leftover = ""
             if not existed:  # (orbax refuses a step that exists before writing anything)
-                self._remove_partial(step)
+                try:
+                    self._remove_partial(step)
+                except Exception as cleanup:  # the save's own error is the one to report
+                    leftover = f"; its partial files may remain ({_cause(cleanup)})"
             # The filters and the hook stay: late writes and unretrieved futures report whenever
             # they end or are collected, up to the process's exit.
-            raise CheckpointSaveError(f"saving checkpoint {step_dir} failed: {_cause(e)}", _cause(e)) from None
+            cause = _cause(e) + leftover
+            raise CheckpointSaveError(f"saving checkpoint {step_dir} failed: {cause}", cause) from None
         sys.unraisablehook = hook
         for logger in loggers:
             logger.removeFilter(self._noise)
