@@ -258,10 +258,16 @@ class Checkpointer:
     def _remove_partial(self, step: int) -> None:
         """Removes what a failed save of the new step ``step`` left: orbax's temporary directory, or the step."""
         self._manager.reload()
+        left = []
         for name in os.listdir(self.directory) if os.path.isdir(self.directory) else ():
             if name == str(step) or name.startswith(f"{step}.orbax-checkpoint-tmp"):
-                shutil.rmtree(os.path.join(self.directory, name), ignore_errors=True)
+                path = os.path.join(self.directory, name)
+                shutil.rmtree(path, ignore_errors=True)
+                if os.path.exists(path):
+                    left.append(path)
         self._manager.reload()
+        if left:
+            raise OSError(errno.EACCES, "could not remove", ", ".join(left))
 
     def set_aside(self, step: int) -> str:
         """Moves checkpoint ``step`` out of the steps this directory lists, keeping its files; returns where.

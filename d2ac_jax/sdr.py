@@ -27,8 +27,9 @@ from the critic loss (``sdr_unapplied: drop``, see :func:`mixture_weights`).
 What each k-step target sums (``sdr_return``): ``single``, the official code's
 ``y_k`` above; ``nstep``, the discounted rewards of rows ``0..k`` and the
 bootstrap one step after row k (:func:`nstep_targets`), i.e. the (k+1)-step
-return of the delayed env, so every ``y_k`` estimates the same value and the
-law only trades bias for variance. Under ``nstep`` the mass past an episode
+return of the delayed env: on-policy, and but for the entropy bonus of the
+intermediate steps, every ``y_k`` estimates the same value, so the law trades
+bias for variance rather than setting the fixed point. Under ``nstep`` the mass past an episode
 end moves onto the end row, whose target is then the episode's exact tail
 (:func:`truncated_weights`), instead of being renormalised away.
 Everything here is for ONE window; vmap over the batch.
@@ -73,7 +74,7 @@ def truncated_weights(episode_ends: jax.Array, mass: jax.Array) -> tuple[jax.Arr
     """
     valid = episode_mask(episode_ends, mass.dtype)  # 1 on rows 0..e
     k = jnp.arange(mass.shape[0])
-    end = jnp.sum(valid) - 1.0  # e: rows 0..e are in the first episode
+    end = jnp.sum(valid.astype(jnp.int32)) - 1  # e: rows 0..e are in the first episode
     at_end = (k == end).astype(mass.dtype)
     total = jnp.sum(mass)
     tail = jnp.where(total > 0, jnp.sum(mass * (k >= end)), 1.0)

@@ -40,6 +40,7 @@ BASELINE = "send/fallback"
 LATE = 3  # evaluations averaged in the second table: steadier than the final one alone
 LAYOUT = "4096x204"  # the configs' wide layout
 UPDATES = 204_000  # per run, in 10 chunks, each followed by an evaluation
+WARMUP_STEPS, WINDOW = 10_000, 14  # the hopper/walker2d configs' warm-up; uniform's SDR window
 
 
 def layout_flags(layout: str) -> list[str]:
@@ -50,6 +51,10 @@ def layout_flags(layout: str) -> list[str]:
     except (ValueError, AssertionError):
         raise SystemExit(f"error: --layout {layout!r} is not NxU with positive integers (e.g. 1024x51)") from None
     chunk = max(1, round(UPDATES / 10 / u))  # iterations
+    warmup = max(math.ceil(WARMUP_STEPS / n), WINDOW)
+    if warmup > chunk:  # the trainer counts the warm-up in total_steps: fewer chunks would run
+        raise SystemExit(f"error: --layout {layout}: its warm-up ({warmup} vector steps) is longer than a chunk "
+                         f"({chunk}); use fewer updates per vector step")
     return ["--num-envs", str(n), "--set", f"updates_per_step={u}", "--set", f"log_every={chunk * n}",
             "--total-steps", str(10 * chunk * n), "--eval-every", str(chunk * n)]
 
@@ -159,7 +164,7 @@ def table(out: str, envs: list[str], variants: list[str], references: dict[str, 
             continue
         stats = {v: {d: mean_and_sem(r) for d, r in final_returns(dirs[v]).items()} for v in have}
         late = {v: {d: mean_and_sem(r) for d, r in final_returns(dirs[v], LATE).items()} for v in have}
-        lines += [f"### {env}", "", *stats_table("variant (law/unapplied[/return])", dirs, stats), ""]
+        lines += [f"### {env}", "", *stats_table("variant (law/unapplied[/return][/layout][/tag])", dirs, stats), ""]
         lines += [f"Mean of each seed's last {LATE} evaluations:", "",
                   *stats_table(f"variant, last {LATE}", dirs, late)]
         base = BASELINE if BASELINE in have else next((v for v in have if v.startswith(BASELINE + " ")), None)
@@ -238,7 +243,7 @@ def main(argv=None) -> int:
     if not args.table_only:
         if args.train_flags and not args.tag:
             raise SystemExit("error: extra train flags need --tag NAME, so their runs get their own directories")
-        suffix = run_suffix(args.layout, args.tag)
+        suffix = run_suffix(LAYOUT if args.quick else args.layout, args.tag)
         flags = (QUICK if args.quick else layout_flags(args.layout)) + args.train_flags
         for env in envs:
             for v in variants:

@@ -7,37 +7,40 @@
 # start: one detached stream of experiments/sdr_law_study.py per quoted argument list
 # (e.g. "--envs hopper --variants send/fallback --layout 1024x51"), each writing to $STUDY
 # (default /tmp/study). Streams share the GPU, each with an equal part of its memory: a second
-# stream compiles while the first trains. The code runs from a copy in /tmp/code, so a later
-# command may bring another working tree. $PYTHONPATH must already hold the wheels (the
-# device's install line); it is kept, with /tmp/code in front.
+# stream compiles while the first trains. The code runs from a copy in ${STUDY}_code, so a
+# later command may bring another working tree. $PYTHONPATH must already hold the wheels (the
+# device's install line); it is kept, with the code's copy in front.
 # wait: returns when no stream runs or SECONDS have passed, prints each stream's last lines,
 # and packs $STUDY without checkpoints into $OUT/study.tgz (unpack the run directories into
 # results/sdr_law/). The machine must not go idle between calls: chain them.
 set -uo pipefail
-STUDY=${STUDY:-/tmp/study}
+STUDY=$(realpath -m "${STUDY:-/tmp/study}")
+CODE=${STUDY}_code
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
-[[ "$PY" == */* && "$PY" != /* ]] && PY=$PWD/$PY  # the streams run from /tmp/code
-running() { pgrep -f "sdr_law_study.py --out $STUDY" > /dev/null; }
+[[ "$PY" == */* && "$PY" != /* ]] && PY=$PWD/$PY  # the streams run from $CODE
+running() { pgrep -f "sdr_law_study.py --out $STUDY( |\$)" > /dev/null; }
 
 case "${1:-}" in
   start)
     shift
     [ $# -ge 1 ] || { echo "error: start needs at least one quoted list of study arguments" >&2; exit 2; }
     running && { echo "error: a study stream already writes to $STUDY" >&2; exit 2; }
-    rm -rf /tmp/code && mkdir -p /tmp/code "$STUDY" && cp -r d2ac_jax experiments configs /tmp/code/
+    rm -rf "$CODE" "$STUDY"/stream*.log && mkdir -p "$CODE" "$STUDY" && cp -r d2ac_jax experiments configs "$CODE/"
     { date -u; command -v nvidia-smi > /dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version \
-        --format=csv,noheader; PYTHONPATH=/tmp/code:${PYTHONPATH:-} "$PY" -c \
+        --format=csv,noheader; PYTHONPATH=$CODE:${PYTHONPATH:-} "$PY" -c \
         "import jax; print('jax', jax.__version__, jax.devices())"; } > "$STUDY/device.txt" 2>&1
     fraction=$("$PY" -c "print(round(0.9 / $#, 2))")
     i=0
+    set -f  # each stream's arguments are split into words, never globbed
     for args in "$@"; do
       i=$((i + 1))
       # shellcheck disable=SC2086  # each stream's arguments are one word-split list by design
-      (cd /tmp/code && PYTHONPATH=/tmp/code:${PYTHONPATH:-} XLA_PYTHON_CLIENT_MEM_FRACTION=$fraction \
+      (cd "$CODE" && PYTHONPATH=$CODE:${PYTHONPATH:-} XLA_PYTHON_CLIENT_MEM_FRACTION=$fraction \
         setsid nohup "$PY" experiments/sdr_law_study.py --out "$STUDY" $args \
         > "$STUDY/stream$i.log" 2>&1 < /dev/null &)
     done
+    set +f
     sleep 5
     cat "$STUDY/device.txt"
     for f in "$STUDY"/stream*.log; do echo "== $f"; tail -n 2 "$f"; done ;;
@@ -48,7 +51,9 @@ case "${1:-}" in
     running && echo "RUNNING" || echo "DONE"
     for f in "$STUDY"/stream*.log; do echo "== $f"; grep -v '^\s*$' "$f" | tail -n 3; done
     if [ -n "${OUT:-}" ]; then
-      tar --exclude=checkpoints --exclude=tb -czf "$OUT/study.tgz" -C "$(dirname "$STUDY")" "$(basename "$STUDY")"
+      # While streams run, files change under tar: its exit status 1 ("changed as we read it") is fine.
+      tar --exclude=checkpoints --exclude=tb --warning=no-file-changed -czf "$OUT/study.tgz" \
+        -C "$(dirname "$STUDY")" "$(basename "$STUDY")" || [ $? -eq 1 ]
     fi ;;
   *)
     echo "usage: experiments/study_gpu.sh start \"STUDY ARGS\" [...] | wait SECONDS" >&2; exit 2 ;;

@@ -145,15 +145,18 @@ def test_a_save_failing_for_a_full_disk_stops_naming_the_checkpoint_to_resume_fr
     assert summary(run)["finished"] is True and ckpt_steps(run) == [2200, 3000, N]
 
 
-def test_a_failed_save_whose_partial_files_cannot_be_removed_is_still_one_line(run_copy, monkeypatch):
-    """The clean-up after a failed save fails too (the directory cannot be listed): the save's
-    error is still the one line, and it says partial files may remain."""
+@pytest.mark.parametrize("how", ["undeletable", "unlistable"])
+def test_a_failed_save_whose_partial_files_cannot_be_removed_is_still_one_line(run_copy, monkeypatch, how):
+    """The clean-up after a failed save fails too (the partial step will not go, or the directory
+    cannot be listed): the save's error is still the one line, and it says what may remain."""
     import orbax.checkpoint as ocp
 
-    from d2ac_jax.checkpoint import Checkpointer
+    from d2ac_jax import checkpoint
 
     def disk_full(self, step, *args, **kwargs):
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.directory))
+        partial = os.path.join(str(self.directory), f"{step}.orbax-checkpoint-tmp-1")
+        os.makedirs(partial)
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), partial)
 
     def unlistable(self, step):
         raise OSError(errno.EACCES, os.strerror(errno.EACCES), self.directory)
@@ -161,12 +164,19 @@ def test_a_failed_save_whose_partial_files_cannot_be_removed_is_still_one_line(r
     run = str(run_copy)
     with monkeypatch.context() as mp:
         mp.setattr(ocp.CheckpointManager, "save", disk_full)
-        mp.setattr(Checkpointer, "_remove_partial", unlistable)
+        if how == "unlistable":
+            mp.setattr(checkpoint.Checkpointer, "_remove_partial", unlistable)
+        else:
+            mp.setattr(checkpoint.shutil, "rmtree", lambda path, ignore_errors=False: None)
         rc, err = cli(["--resume", run, "--total-steps", N] + NO_TB)
     assert rc == 1 and "Traceback" not in err, err
     (error,) = [line for line in _lines(err) if "error:" in line]
     assert "No space left on device" in error and "partial files may remain" in error
-    assert os.strerror(errno.EACCES) in error and f"--resume {run}" in error
+    assert f"--resume {run}" in error
+    if how == "undeletable":
+        assert "2200.orbax-checkpoint-tmp-1" in error
+    else:
+        assert os.strerror(errno.EACCES) in error
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="needs RLIMIT_FSIZE and SIGXFSZ")

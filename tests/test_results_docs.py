@@ -117,7 +117,7 @@ def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, docs)
     assert [l for l in generated if not l.startswith("Reference")] == \
         [l for l in committed if not l.startswith("Reference")]
     section = docs.split("## SDR target law", 1)[1]
-    for header in ("| variant (law/unapplied[/return]) |", "| variant, last 3 |", "| variant |"):
+    for header in ("| variant (law/unapplied[/return][/layout][/tag]) |", "| variant, last 3 |", "| variant |"):
         assert _table_after(section, header) == _table_after("\n".join(generated), header)
 
 

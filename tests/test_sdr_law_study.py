@@ -44,3 +44,9 @@ def test_run_directories_name_other_layouts():
         sdr_law_study.run_suffix("1024x51", "a_b")
     with pytest.raises(SystemExit, match="NxU"):
         sdr_law_study.layout_flags("1024")
+
+
+def test_a_layout_whose_warm_up_outlasts_a_chunk_is_refused():
+    # 64 envs: 157 warm-up vector steps; 1000 updates each: chunks of 20 iterations.
+    with pytest.raises(SystemExit, match="warm-up"):
+        sdr_law_study.layout_flags("64x1000")

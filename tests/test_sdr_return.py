@@ -104,6 +104,65 @@ def test_critic_target_under_nstep_with_gamma_zero_is_the_first_reward():
     assert abs(targets["single"] - targets["nstep"]) > 1e-3
 
 
+def numpy_weights(ends, mass, ret):
+    """The window's mixture weights, written out: renormalised inside the episode (k = 0 if
+    nothing is), or under nstep the mass past the end moved onto it."""
+    w = len(mass)
+    e = int(np.argmax(ends)) if ends.any() else w - 1
+    out = np.zeros(w)
+    if ret == "nstep":
+        if mass.sum() == 0:
+            out[e] = 1.0
+        else:
+            out[:e] = mass[:e]
+            out[e] = mass[e:].sum()
+            out /= mass.sum()
+        return out
+    out[:e + 1] = mass[:e + 1]
+    if out.sum() == 0:
+        out[0] = 1.0
+    return out / out.sum()
+
+
+@pytest.mark.parametrize("law", ["send", "hindsight"])
+@pytest.mark.parametrize("ret", ["nstep", "single"])
+def test_each_reward_moves_the_critic_target_by_its_weight(law, ret):
+    """The target is linear in the window's rewards, and the next values do not depend on them:
+    raising row i's reward by 1 moves the batch-mean target by mean_b gamma^i sum_{k>=i} w_k (nstep)
+    or mean_b w_i (single), with the weights computed here by hand."""
+    rng = np.random.default_rng(11)
+    b, gamma = 64, 0.9
+    pmf = np.array([0.1, 0.2, 0.3, 0.4])
+    f = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    ends = (rng.random((b, W)) < 0.3).astype(np.float64)
+    lag = rng.integers(0, W + 2, (b, W))
+    batch = {"obs": f(rng.normal(size=(b, W, OBS))), "action": f(rng.uniform(-1, 1, (b, W, ACT))),
+             "reward": f(rng.normal(size=(b, W))), "terminal": f(ends * (rng.random((b, W)) < 0.5)),
+             "episode_end": f(ends), "next_obs": f(rng.normal(size=(b, W, OBS)))}
+    if law == "hindsight":
+        batch["action_lag"] = jnp.asarray(lag, jnp.int32)
+    config = AgentConfig(obs_size=OBS, action_size=ACT, algo="d2ac", hidden=(8,), gamma=gamma,
+                         sdr_law=law, sdr_return=ret)
+    agent = make_agent(config)
+    state = agent.init(jax.random.PRNGKey(0), jnp.asarray(pmf, jnp.float32))
+    step = jax.jit(agent.critic_step)
+    key = jax.random.PRNGKey(2)
+    base = float(step(state, batch, key)[1]["target_mean"])
+
+    def mass(j):
+        if law == "send":
+            return pmf
+        hit = lag[j] <= np.arange(W)
+        return np.eye(W)[np.argmax(hit)] if hit.any() else np.zeros(W)
+
+    weights = np.stack([numpy_weights(ends[j], mass(j), ret) for j in range(b)])
+    for i in range(W):
+        bumped = {**batch, "reward": batch["reward"].at[:, i].add(1.0)}
+        got = float(step(state, bumped, key)[1]["target_mean"]) - base
+        want = np.mean(gamma ** i * weights[:, i:].sum(axis=1)) if ret == "nstep" else np.mean(weights[:, i])
+        assert got == pytest.approx(want, abs=1e-4), (i, got, want)
+
+
 def test_config_sdr_return():
     cfg = TrainConfig(env="counter", obs_delay="uniform", sdr_return="nstep", num_envs=4,
                       buffer_size=1000, batch_size=8, warmup_steps=20)
