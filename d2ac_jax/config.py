@@ -164,6 +164,11 @@ class AgentConfig(LearnerConfig):
     def entropy_target(self) -> float:
         return -float(self.action_size) if self.target_entropy is None else float(self.target_entropy)
 
+    @property
+    def reads_action_lag(self) -> bool:
+        """Whether the critic target reads each row's ``action_lag`` (SDR ``hindsight``): the buffer keeps it."""
+        return self.spec.sdr and self.sdr_law == "hindsight"
+
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class TrainConfig(LearnerConfig):

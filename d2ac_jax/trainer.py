@@ -225,7 +225,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         critic_history=max(a.critic_history for a in per_setting))
     agent = make_agent(agent_config)
     augmented = agent_config.history_size > 0
-    stamped = agent_config.spec.sdr and agent_config.sdr_law == "hindsight"  # rows keep action_lag
+    stamped = agent_config.reads_action_lag
     if augmented and agent_config.history_size != env.env.history_length:
         raise ValueError(f"the env keeps {env.env.history_length} past actions, the agent needs "
                          f"{agent_config.history_size}")

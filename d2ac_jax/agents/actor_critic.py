@@ -210,7 +210,7 @@ def make_agent(config: AgentConfig) -> Agent:
         ``sdr_return: nstep`` the mass past an episode end sits on its last row.
         """
         weigh = sdr.truncated_weights if nstep else sdr.mixture_weights
-        if spec.sdr and config.sdr_law == "hindsight":
+        if config.reads_action_lag:
             mass = jax.vmap(sdr.hindsight_mass)(batch["action_lag"])
             return jax.vmap(weigh)(batch["episode_end"], mass)
         return jax.vmap(weigh, in_axes=(0, None))(batch["episode_end"], state.pmf)

@@ -22,7 +22,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env, State
+from brax.envs.base import State
+
+from d2ac_jax.envs.toy import ToyEnv
 
 __all__ = ["PendulumEnv"]
 
@@ -35,7 +37,7 @@ _VIEW_MJCF = f"""<mujoco model="pendulum"><worldbody>
 </body></worldbody></mujoco>"""
 
 
-class PendulumEnv(Env):
+class PendulumEnv(ToyEnv):
     """A torque-limited pendulum to swing up and hold upright.
 
     Observation ``[cos theta, sin theta, theta_dot]`` (rad/s), action
@@ -43,22 +45,12 @@ class PendulumEnv(Env):
     is ``[theta, theta_dot]`` (rad, rad/s), the true undelayed state.
     """
 
+    _obs_size, _action_size = 3, 1
+
     def __init__(self, max_speed: float = 8.0, max_torque: float = 2.0, dt: float = 0.05, g: float = 10.0,
                  m: float = 1.0, l: float = 1.0):
         self.max_speed, self.max_torque, self.dt = max_speed, max_torque, dt
         self.g, self.m, self.l = g, m, l
-
-    @property
-    def observation_size(self) -> int:
-        return 3
-
-    @property
-    def action_size(self) -> int:
-        return 1
-
-    @property
-    def backend(self) -> str:
-        return "toy"
 
     @staticmethod
     def _obs(s: jax.Array) -> jax.Array:

@@ -1,6 +1,6 @@
 """Small pure-JAX environments for tests and quick CPU runs.
 
-Both follow the ``brax.envs.Env`` interface, so they go through the same
+They follow the ``brax.envs.Env`` interface (through :class:`ToyEnv`), so they go through the same
 wrappers as the MuJoCo tasks.
 """
 
@@ -10,10 +10,29 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State
 
-__all__ = ["CounterEnv", "PointEnv"]
+__all__ = ["ToyEnv", "CounterEnv", "PointEnv"]
 
 
-class CounterEnv(Env):
+class ToyEnv(Env):
+    """A pure-JAX ``brax.envs.Env`` whose sizes are the subclass's ``_obs_size`` and ``_action_size``."""
+
+    _obs_size: int
+    _action_size: int
+
+    @property
+    def observation_size(self) -> int:
+        return self._obs_size
+
+    @property
+    def action_size(self) -> int:
+        return self._action_size
+
+    @property
+    def backend(self) -> str:
+        return "toy"
+
+
+class CounterEnv(ToyEnv):
     """Counts its own steps; built to make delays visible.
 
     Observation ``[n, applied_action...]`` where ``n`` is the number of inner
@@ -24,20 +43,8 @@ class CounterEnv(Env):
     """
 
     def __init__(self, action_size: int = 1, terminate_at: int | None = None):
-        self._action_size = action_size
+        self._obs_size, self._action_size = 1 + action_size, action_size
         self._terminate_at = terminate_at
-
-    @property
-    def observation_size(self) -> int:
-        return 1 + self._action_size
-
-    @property
-    def action_size(self) -> int:
-        return self._action_size
-
-    @property
-    def backend(self) -> str:
-        return "toy"
 
     def reset(self, rng: jax.Array) -> State:
         del rng
@@ -52,7 +59,7 @@ class CounterEnv(Env):
         return state.replace(pipeline_state=n, obs=obs, reward=n.astype(jnp.float32), done=done)
 
 
-class PointEnv(Env):
+class PointEnv(ToyEnv):
     """A point in the plane steered to a random goal; a fast learning benchmark.
 
     Observation ``[x, y, goal_x, goal_y]``; action: velocity in ``[-1, 1]^2``
@@ -61,20 +68,10 @@ class PointEnv(Env):
     ``-1.2`` per step, one that drives straight to the goal about ``-0.2``.
     """
 
+    _obs_size, _action_size = 4, 2
+
     def __init__(self, speed: float = 0.1):
         self._speed = speed
-
-    @property
-    def observation_size(self) -> int:
-        return 4
-
-    @property
-    def action_size(self) -> int:
-        return 2
-
-    @property
-    def backend(self) -> str:
-        return "toy"
 
     def reset(self, rng: jax.Array) -> State:
         pos_key, goal_key = jax.random.split(rng)
