@@ -2,13 +2,16 @@
 # A study longer than one 10-minute device command: start it detached, then collect it.
 #
 #   experiments/study_gpu.sh start "STUDY ARGS" ["STUDY ARGS" ...]
+#   experiments/study_gpu.sh start-train NAME "TRAIN ARGS" [NAME "TRAIN ARGS" ...]
 #   experiments/study_gpu.sh wait SECONDS
 #
 # start: one detached stream of experiments/sdr_law_study.py per quoted argument list
 # (e.g. "--envs hopper --variants send/fallback --layout 1024x51"), each writing to $STUDY
 # (default /tmp/study). Streams share the GPU, each with an equal part of its memory: a second
 # stream compiles while the first trains. The code runs from a copy in ${STUDY}_code, so a
-# later command may bring another working tree. $PYTHONPATH must already hold the wheels (the
+# later command may bring another working tree. start-train runs `python -m d2ac_jax.train
+# --out $STUDY/NAME --no-tensorboard TRAIN ARGS` streams the same way (e.g. the front door at
+# 4 seeds: NAME "--env hopper --delay uniform --seeds 4"). $PYTHONPATH must already hold the wheels (the
 # device's install line); it is kept, with the code's copy in front.
 # wait: returns when no stream runs or SECONDS have passed, prints each stream's last lines,
 # and packs $STUDY without checkpoints into $OUT/study.tgz (unpack the run directories into
@@ -19,31 +22,63 @@ CODE=${STUDY}_code
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
 [[ "$PY" == */* && "$PY" != /* ]] && PY=$PWD/$PY  # the streams run from $CODE
-running() { pgrep -f "sdr_law_study.py --out $STUDY( |\$)" > /dev/null; }
+running() { pgrep -f "(sdr_law_study\.py|d2ac_jax\.train) --out $STUDY(/[^ ]*)?( |\$)" > /dev/null; }
+
+# prepare N: refuse a second set of streams, copy the code, record the device; prints each stream's memory fraction
+prepare() {
+  running && { echo "error: a stream already writes to $STUDY" >&2; exit 2; }
+  rm -rf "$CODE" "$STUDY"/stream*.log && mkdir -p "$CODE" "$STUDY" && cp -r d2ac_jax experiments configs "$CODE/"
+  { date -u; command -v nvidia-smi > /dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version \
+      --format=csv,noheader; PYTHONPATH=$CODE:${PYTHONPATH:-} "$PY" -c \
+      "import jax; print('jax', jax.__version__, jax.devices())"; } > "$STUDY/device.txt" 2>&1
+  "$PY" -c "print(round(0.9 / $1, 2))"
+}
+
+# launch I FRACTION ARGS...: one detached stream, its output in $STUDY/streamI.log
+launch() {
+  local i=$1 fraction=$2
+  shift 2
+  (cd "$CODE" && PYTHONPATH=$CODE:${PYTHONPATH:-} XLA_PYTHON_CLIENT_MEM_FRACTION=$fraction \
+    setsid nohup "$PY" "$@" > "$STUDY/stream$i.log" 2>&1 < /dev/null &)
+}
+
+show_started() {
+  sleep 5
+  cat "$STUDY/device.txt"
+  for f in "$STUDY"/stream*.log; do echo "== $f"; tail -n 2 "$f"; done
+}
 
 case "${1:-}" in
   start)
     shift
     [ $# -ge 1 ] || { echo "error: start needs at least one quoted list of study arguments" >&2; exit 2; }
-    running && { echo "error: a study stream already writes to $STUDY" >&2; exit 2; }
-    rm -rf "$CODE" "$STUDY"/stream*.log && mkdir -p "$CODE" "$STUDY" && cp -r d2ac_jax experiments configs "$CODE/"
-    { date -u; command -v nvidia-smi > /dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version \
-        --format=csv,noheader; PYTHONPATH=$CODE:${PYTHONPATH:-} "$PY" -c \
-        "import jax; print('jax', jax.__version__, jax.devices())"; } > "$STUDY/device.txt" 2>&1
-    fraction=$("$PY" -c "print(round(0.9 / $#, 2))")
+    fraction=$(prepare $#) || exit 2
     i=0
     set -f  # each stream's arguments are split into words, never globbed
     for args in "$@"; do
       i=$((i + 1))
       # shellcheck disable=SC2086  # each stream's arguments are one word-split list by design
-      (cd "$CODE" && PYTHONPATH=$CODE:${PYTHONPATH:-} XLA_PYTHON_CLIENT_MEM_FRACTION=$fraction \
-        setsid nohup "$PY" experiments/sdr_law_study.py --out "$STUDY" $args \
-        > "$STUDY/stream$i.log" 2>&1 < /dev/null &)
+      launch $i "$fraction" experiments/sdr_law_study.py --out "$STUDY" $args
     done
     set +f
-    sleep 5
-    cat "$STUDY/device.txt"
-    for f in "$STUDY"/stream*.log; do echo "== $f"; tail -n 2 "$f"; done ;;
+    show_started ;;
+  start-train)
+    shift
+    [ $# -ge 2 ] && [ $(($# % 2)) -eq 0 ] || { echo "error: start-train needs NAME \"TRAIN ARGS\" pairs" >&2; exit 2; }
+    for ((j = 1; j <= $#; j += 2)); do
+      [[ "${!j}" =~ ^[A-Za-z0-9_.-]+$ ]] || { echo "error: run name '${!j}' is not [A-Za-z0-9_.-]+" >&2; exit 2; }
+    done
+    fraction=$(prepare $(($# / 2))) || exit 2
+    i=0
+    set -f
+    while [ $# -gt 0 ]; do
+      i=$((i + 1))
+      # shellcheck disable=SC2086
+      launch $i "$fraction" -m d2ac_jax.train --out "$STUDY/$1" --no-tensorboard $2
+      shift 2
+    done
+    set +f
+    show_started ;;
   wait)
     [ $# -eq 2 ] || { echo "error: wait needs SECONDS" >&2; exit 2; }
     end=$((SECONDS + $2))
@@ -56,5 +91,5 @@ case "${1:-}" in
         -C "$(dirname "$STUDY")" "$(basename "$STUDY")" || [ $? -eq 1 ]
     fi ;;
   *)
-    echo "usage: experiments/study_gpu.sh start \"STUDY ARGS\" [...] | wait SECONDS" >&2; exit 2 ;;
+    echo "usage: experiments/study_gpu.sh start \"STUDY ARGS\" [...] | start-train NAME \"TRAIN ARGS\" [...] | wait SECONDS" >&2; exit 2 ;;
 esac

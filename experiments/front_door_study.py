@@ -1,0 +1,107 @@
+"""The front door's long runs against issue 46's targets: a table and the learning curves.
+
+    python experiments/front_door_study.py --out results/front_door
+
+Reads every run directory under ``--out`` (each ``python -m d2ac_jax.train --env hopper
+--delay uniform --seeds 4 ...``, e.g. started on a GPU by ``experiments/study_gpu.sh
+start-train``) and writes ``OUT/RESULTS.md`` and ``OUT/curves.png``. Per run: the final
+evaluation return (mean ± s.e.m. over seeds), the seed-mean curve's best and the mean of its
+last ``LAST`` evaluations, and whether both targets hold: final >= ``TARGET`` (the paper's
+Hopper uniform D2AC) and last-``LAST`` mean >= ``STEADY`` x best.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+
+from d2ac_jax.evaluation import mean_and_sem  # noqa: E402
+from d2ac_jax.plot import curve  # noqa: E402
+
+TARGET = 2827.0  # paper, Table 1: D2AC on Hopper under the uniform delay
+LAST, STEADY = 5, 0.9
+
+
+def label(directory: str) -> str:
+    """``law/unapplied[/return] NxU[, other keys]`` from the run's summary config."""
+    c = json.load(open(os.path.join(directory, "summary.json")))["config"]
+    law = f"{c.get('sdr_law', 'send')}/{c.get('sdr_unapplied', 'fallback')}"
+    law += "" if c.get("sdr_return", "single") == "single" else f"/{c['sdr_return']}"
+    return f"{law} {c['num_envs']}x{c['updates_per_step']}"
+
+
+def run_stats(directory: str) -> dict:
+    """The numbers of one row; ``final`` is (mean, sem) over seeds at the last evaluation."""
+    steps, mean, _, seeds = curve(directory)
+    summary = json.load(open(os.path.join(directory, "summary.json")))
+    final = mean_and_sem(summary["eval_return_per_seed"]) if summary.get("finished") else None
+    best = int(np.argmax(mean))
+    last = float(np.mean(mean[-LAST:]))
+    return {"label": label(directory), "name": os.path.basename(directory), "seeds": seeds,
+            "updates": summary.get("updates"), "finished": bool(summary.get("finished")),
+            "wall_s": summary.get("wall_time_s"), "final": final, "best": float(mean[best]),
+            "best_at": int(steps[best]), "last": last, "steady": last / float(mean[best]),
+            "curve": (steps, mean)}
+
+
+def row(s: dict) -> str:
+    fin = "unfinished" if s["final"] is None else f"{s['final'][0]:.1f} ± {s['final'][1]:.1f}"
+    met = s["final"] is not None and s["final"][0] >= TARGET and s["steady"] >= STEADY
+    wall = "-" if s["wall_s"] is None else f"{s['wall_s']:.0f}"
+    return (f"| {s['label']} | {s['seeds']} | {s['updates']:,} | {fin} | {s['last']:.1f} | "
+            f"{s['best']:.1f} at {s['best_at'] / 1e6:.1f}M | {s['steady']:.2f} | {wall} | {'yes' if met else 'no'} |")
+
+
+def table(stats: list[dict]) -> str:
+    head = (f"| run (law/unapplied layout) | seeds | updates | final | last {LAST} (seed mean) | best (seed mean) "
+            f"at env steps | last {LAST} / best | training s | final >= {TARGET:.0f} and last {LAST} >= "
+            f"{STEADY} x best |")
+    return "\n".join([head, "|---|---|---|---|---|---|---|---|---|", *(row(s) for s in stats)])
+
+
+def figure(stats: list[dict], path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    for s in stats:
+        steps, mean, sem, _ = curve(os.path.join(os.path.dirname(path), s["name"]))
+        ax.plot(steps, mean, label=s["label"])
+        ax.fill_between(steps, mean - sem, mean + sem, alpha=0.2)
+    ax.axhline(TARGET, color="k", ls="--", lw=0.8, label=f"paper {TARGET:.0f}")
+    ax.set_xlabel("env steps per seed")
+    ax.set_ylabel("eval return (mean ± s.e.m.)")
+    ax.set_title("hopper, uniform delay")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="results/front_door")
+    args = parser.parse_args(argv)
+    dirs = sorted(os.path.join(args.out, n) for n in os.listdir(args.out)
+                  if os.path.isfile(os.path.join(args.out, n, "eval.jsonl")))
+    if not dirs:
+        raise SystemExit(f"error: no run directory with an eval.jsonl under {args.out}")
+    stats = [run_stats(d) for d in dirs]
+    figure(stats, os.path.join(args.out, "curves.png"))
+    with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
+        f.write("# The front door, long runs\n\n" + table(stats) + "\n\n![learning curves](curves.png)\n")
+    print(f"wrote {os.path.join(args.out, 'RESULTS.md')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,94 @@
+"""experiments/front_door_study.py and study_gpu.sh's start-train: long front-door runs and their table."""
+
+import json
+import os
+import subprocess
+import sys
+import tarfile
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(ROOT, "experiments"))
+
+import front_door_study  # noqa: E402
+
+TINY = ("--env point --total-steps 600 --num-envs 4 --set updates_per_step=1 --set log_every=200 --eval-every 200 "
+        "--set eval_episodes=2 --set hidden=[16] --set warmup_steps=100 --set buffer_size=1000 --set batch_size=16 "
+        "--set episode_length=50")
+
+
+def _fake_run(directory, curves, law="send", layout=(4096, 204), finished=True):
+    """A run directory as the trainer writes it: ``curves`` [evaluations, seeds] of eval returns."""
+    os.makedirs(directory)
+    with open(os.path.join(directory, "eval.jsonl"), "w") as f:
+        for i, per_seed in enumerate(curves):
+            for seed, value in enumerate(per_seed):
+                f.write(json.dumps({"seed": seed, "delay": None, "env_steps": (i + 1) * 500_000, "updates": i,
+                                    "return_mean": value, "return_sem": 0.0}) + "\n")
+    config = {"sdr_law": law, "sdr_unapplied": "fallback", "sdr_return": "single", "num_envs": layout[0],
+              "updates_per_step": layout[1]}
+    with open(os.path.join(directory, "summary.json"), "w") as f:
+        json.dump({"finished": finished, "updates": 1000, "wall_time_s": 12.0, "config": config,
+                   "eval_return_per_seed": list(curves[-1])}, f)
+
+
+def test_the_table_holds_the_targets_against_a_numpy_reading(tmp_path):
+    rng = np.random.default_rng(0)
+    steady = np.full((8, 4), 3000.0) + rng.normal(0, 50, (8, 4))  # flat near 3000: both targets hold
+    falling = np.concatenate([np.full((3, 4), 3500.0), np.full((5, 4), 2900.0)]) + rng.normal(0, 50, (8, 4))
+    _fake_run(tmp_path / "a", steady)
+    _fake_run(tmp_path / "b", falling, law="hindsight", layout=(1024, 51))
+    assert front_door_study.main(["--out", str(tmp_path)]) == 0
+    rows = [line for line in (tmp_path / "RESULTS.md").read_text().splitlines() if line.startswith("| send")
+            or line.startswith("| hindsight")]
+    assert len(rows) == 2 and (tmp_path / "curves.png").stat().st_size > 0
+    for line, curves in zip(rows, (steady, falling)):
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        mean = curves.mean(axis=1)
+        final = curves[-1]
+        assert cells[3] == f"{final.mean():.1f} ± {final.std(ddof=1) / 2:.1f}"
+        assert cells[4] == f"{mean[-5:].mean():.1f}"
+        assert cells[5] == f"{mean.max():.1f} at {(mean.argmax() + 1) * 0.5:.1f}M"
+        ok = final.mean() >= 2827 and mean[-5:].mean() >= 0.9 * mean.max()
+        assert cells[-1] == ("yes" if ok else "no")
+    assert rows[0].startswith("| send/fallback 4096x204 ") and rows[0].endswith("| yes |")
+    assert rows[1].startswith("| hindsight/fallback 1024x51 ") and rows[1].endswith("| no |")  # 2900 < 0.9 x 3500
+
+
+def test_an_unfinished_run_has_no_final_and_never_meets_the_target(tmp_path):
+    _fake_run(tmp_path / "a", np.full((6, 4), 4000.0), finished=False)
+    front_door_study.main(["--out", str(tmp_path)])
+    (line,) = [x for x in (tmp_path / "RESULTS.md").read_text().splitlines() if x.startswith("| send")]
+    assert "| unfinished |" in line and line.endswith("| no |")
+
+
+def test_an_empty_directory_is_one_error_line(tmp_path):
+    with pytest.raises(SystemExit, match="no run directory"):
+        front_door_study.main(["--out", str(tmp_path)])
+
+
+def _study_gpu(tmp_path, *args):
+    env = {**os.environ, "PYTHON": sys.executable, "STUDY": str(tmp_path / "study"), "OUT": str(tmp_path),
+           "JAX_PLATFORMS": "cpu", "PYTHONPATH": ROOT}
+    return subprocess.run(["bash", os.path.join(ROOT, "experiments", "study_gpu.sh"), *args], env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_start_train_runs_named_streams_and_packs_them_without_checkpoints(tmp_path):
+    bad = _study_gpu(tmp_path, "start-train", "a", TINY, "b c", TINY)
+    assert bad.returncode == 2 and "run name 'b c'" in bad.stderr
+    assert not (tmp_path / "study").exists()  # refused before any stream started
+    started = _study_gpu(tmp_path, "start-train", "one", TINY, "two", TINY + " --seeds 2")
+    assert started.returncode == 0, started.stdout + started.stderr
+    done = _study_gpu(tmp_path, "wait", "240")
+    assert done.returncode == 0 and "DONE" in done.stdout, done.stdout + done.stderr
+    for name, seeds in (("one", 1), ("two", 2)):
+        summary = json.load(open(tmp_path / "study" / name / "summary.json"))
+        assert summary["finished"] and len(summary["eval_return_per_seed"]) == seeds
+        assert (tmp_path / "study" / name / "checkpoints").is_dir()  # kept on the machine
+    with tarfile.open(tmp_path / "study.tgz") as tar:
+        names = tar.getnames()
+    assert {"study/one/eval.jsonl", "study/two/eval.jsonl"} <= set(names)
+    assert not any("checkpoints" in n for n in names)
