@@ -67,6 +67,9 @@ SDR_UNAPPLIED = ("fallback", "drop")
 # What each k-step target sums: the single reward r_{t+k} with gamma^k (the official code), or
 # the rewards of rows t..t+k with the bootstrap at o_{t+k+1} ("nstep", the delayed env's return).
 SDR_RETURNS = ("single", "nstep")
+# The critic's and policy's learning rates over a run: fixed (the official code), or falling
+# linearly to 0 at the run's last update ("linear"); the temperature's stays fixed.
+LR_SCHEDULES = ("constant", "linear")
 
 
 def history_lengths(spec: AlgorithmSpec, total_delay: delays_lib.DelayDistribution) -> tuple[int, int]:
@@ -103,6 +106,7 @@ class LearnerConfig:
     sdr_law: str = "send"
     sdr_unapplied: str = "fallback"
     sdr_return: str = "single"
+    lr_schedule: str = "constant"
 
     def _validate_learner(self):
         if self.algo not in ALGORITHMS:
@@ -120,6 +124,8 @@ class LearnerConfig:
                               f"choose one of {', '.join(SDR_UNAPPLIED)}")
         if self.sdr_return not in SDR_RETURNS:
             raise ConfigError(f"sdr_return: unknown {self.sdr_return!r}; choose one of {', '.join(SDR_RETURNS)}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ConfigError(f"lr_schedule: unknown {self.lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}")
         sdr_keys = (self.sdr_law, self.sdr_unapplied, self.sdr_return)
         if not ALGORITHMS[self.algo].sdr and sdr_keys != ("send", "fallback", "single"):
             with_sdr = ", ".join(name for name, spec in ALGORITHMS.items() if spec.sdr)
@@ -147,11 +153,15 @@ class AgentConfig(LearnerConfig):
     history_size: int = 0  # M: past actions the batches carry (``history`` [..., M, action_size])
     actor_history: int = 0  # how many of the newest of them the policy sees
     critic_history: int = 0  # how many the critic sees
+    schedule_updates: int = 0  # critic updates the learning-rate schedule spans (the run's); 0: none known
 
     def __post_init__(self):
         _check_fields(self)
         self._validate_learner()
         _positive(self, "obs_size", "action_size")
+        _non_negative(self, "schedule_updates")
+        if self.lr_schedule != "constant" and self.schedule_updates < 1:
+            raise ConfigError(f"lr_schedule: {self.lr_schedule} needs the run's update count (schedule_updates)")
         for key in ("actor_history", "critic_history"):
             if not 0 <= getattr(self, key) <= self.history_size:
                 raise ConfigError(f"{key}: must be in [0, history_size={self.history_size}], got {getattr(self, key)}")
@@ -328,10 +338,22 @@ class TrainConfig(LearnerConfig):
         actor, critic = history_lengths(ALGORITHMS[self.algo], self.total_delay)
         return self.total_delay.max_delay if max(actor, critic) > 0 else 0
 
+    @property
+    def chunk_iterations(self) -> int:
+        """Vector steps per chunk (between logs): ``log_every`` env steps, at least one."""
+        return max(1, self.log_every // self.num_envs)
+
+    @property
+    def total_iterations(self) -> int:
+        """Vector steps after the warm-up: ``total_steps`` rounded up to whole chunks."""
+        iters = math.ceil(max(0, self.total_steps - self.warmup_iterations * self.num_envs) / self.num_envs)
+        return math.ceil(iters / self.chunk_iterations) * self.chunk_iterations
+
     def agent(self, obs_size: int, action_size: int) -> AgentConfig:
         actor, critic = history_lengths(ALGORITHMS[self.algo], self.total_delay)
         return AgentConfig(obs_size=obs_size, action_size=action_size, history_size=self.history_size,
                            actor_history=actor, critic_history=critic,
+                           schedule_updates=self.total_iterations * self.updates_per_step,
                            **{k: getattr(self, k) for k in LEARNER_KEYS})
 
     def replace(self, **changes) -> "TrainConfig":

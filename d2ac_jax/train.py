@@ -149,10 +149,8 @@ class Schedule:
 
     @classmethod
     def of(cls, cfg) -> "Schedule":
-        chunk = max(1, cfg.log_every // cfg.num_envs)
-        warm = cfg.warmup_iterations * cfg.num_envs
-        iters = math.ceil(max(0, cfg.total_steps - warm) / cfg.num_envs)
-        return cls(chunk, math.ceil(iters / chunk) * chunk, warm, cfg.num_envs, cfg.updates_per_step)
+        return cls(cfg.chunk_iterations, cfg.total_iterations, cfg.warmup_iterations * cfg.num_envs, cfg.num_envs,
+                   cfg.updates_per_step)
 
     def env_steps(self, iterations: int) -> int:
         return self.warmup_env_steps + iterations * self.num_envs

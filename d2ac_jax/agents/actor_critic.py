@@ -81,6 +81,13 @@ def at_index(x: jax.Array, d: jax.Array) -> jax.Array:
     return jax.lax.dynamic_index_in_dim(x, d, axis=1, keepdims=False)
 
 
+def learning_rate(config: AgentConfig, lr: float, steps: int) -> float | optax.Schedule:
+    """``lr``, or (``lr_schedule: linear``) a schedule of the optimiser's step count from ``lr`` to 0 at ``steps``."""
+    if config.lr_schedule == "constant":
+        return lr
+    return optax.linear_schedule(lr, 0.0, max(1, steps))
+
+
 def make_agent(config: AgentConfig) -> Agent:
     """Builds the networks, optimisers and update functions of ``config.algo``."""
     spec = config.spec
@@ -90,8 +97,9 @@ def make_agent(config: AgentConfig) -> Agent:
     low = None if config.target_dtype == "float32" else jnp.dtype(config.target_dtype)
     target_pass_policy = TanhGaussianPolicy(config.action_size, config.hidden, config.activation, low)
     target_pass_critic = CriticEnsemble(spec.num_critics, config.hidden, config.activation, spec.distributional, low)
-    policy_tx = optax.adam(config.policy_lr)
-    critic_tx = optax.adam(config.critic_lr)
+    # The policy steps once per policy_delay critic updates: its schedule spans that many fewer steps.
+    policy_tx = optax.adam(learning_rate(config, config.policy_lr, config.schedule_updates // config.policy_delay))
+    critic_tx = optax.adam(learning_rate(config, config.critic_lr, config.schedule_updates))
     alpha_tx = optax.adam(config.alpha_lr)
     target_entropy = config.entropy_target
     augmented = config.history_size > 0
