@@ -1,13 +1,14 @@
-"""The front door's long runs against issue 46's targets: a table and the learning curves.
+"""Long runs of one task against the front door's targets: a table and the learning curves.
 
     python experiments/front_door_study.py --out results/front_door
+    python experiments/front_door_study.py --out results/pendulum_uniform --target none --title "pendulum, uniform delay"
 
 Reads every run directory under ``--out`` (each ``python -m d2ac_jax.train --env hopper
 --delay uniform --seeds 4 ...``, e.g. started on a GPU by ``experiments/study_gpu.sh
 start-train``) and writes ``OUT/RESULTS.md`` and ``OUT/curves.png``. Per run: the final
 evaluation return (mean ± s.e.m. over seeds), the seed-mean curve's best and the mean of its
 last ``LAST`` evaluations, and whether both targets hold: final >= ``TARGET`` (the paper's
-Hopper uniform D2AC) and last-``LAST`` mean >= ``STEADY`` x best.
+Hopper uniform D2AC; ``--target``) and last-``LAST`` mean >= ``STEADY`` x best (for positive returns).
 """
 
 from __future__ import annotations
@@ -30,11 +31,12 @@ LAST, STEADY = 5, 0.9
 
 
 def label(directory: str) -> str:
-    """``law/unapplied[/return] NxU[, other keys]`` from the run's summary config."""
+    """``law/unapplied[/return] NxU[ lr linear]`` from the run's summary config."""
     c = json.load(open(os.path.join(directory, "summary.json")))["config"]
     law = f"{c.get('sdr_law', 'send')}/{c.get('sdr_unapplied', 'fallback')}"
     law += "" if c.get("sdr_return", "single") == "single" else f"/{c['sdr_return']}"
-    return f"{law} {c['num_envs']}x{c['updates_per_step']}"
+    lr = "" if c.get("lr_schedule", "constant") == "constant" else f" lr {c['lr_schedule']}"
+    return f"{law} {c['num_envs']}x{c['updates_per_step']}{lr}"
 
 
 def run_stats(directory: str) -> dict:
@@ -47,26 +49,33 @@ def run_stats(directory: str) -> dict:
     return {"label": label(directory), "name": os.path.basename(directory), "seeds": seeds,
             "updates": summary.get("updates"), "finished": bool(summary.get("finished")),
             "wall_s": summary.get("wall_time_s"), "final": final, "best": float(mean[best]),
-            "best_at": int(steps[best]), "last": last, "steady": last / float(mean[best]),
+            "best_at": int(steps[best]), "last": last,
+            "steady": last / float(mean[best]) if mean[best] > 0 else None,
             "curve": (steps, mean)}
 
 
-def row(s: dict) -> str:
+def row(s: dict, target: float | None) -> str:
     fin = "unfinished" if s["final"] is None else f"{s['final'][0]:.1f} ± {s['final'][1]:.1f}"
-    met = s["final"] is not None and s["final"][0] >= TARGET and s["steady"] >= STEADY
+    steady = "-" if s["steady"] is None else f"{s['steady']:.2f}"
     wall = "-" if s["wall_s"] is None else f"{s['wall_s']:.0f}"
-    return (f"| {s['label']} | {s['seeds']} | {s['updates']:,} | {fin} | {s['last']:.1f} | "
-            f"{s['best']:.1f} at {s['best_at'] / 1e6:.1f}M | {s['steady']:.2f} | {wall} | {'yes' if met else 'no'} |")
+    cells = [s["label"], s["seeds"], f"{s['updates']:,}", fin, f"{s['last']:.1f}",
+             f"{s['best']:.1f} at {s['best_at'] / 1e6:.2f}M", steady, wall]
+    if target is not None:
+        met = s["final"] is not None and s["final"][0] >= target and (s["steady"] or 0) >= STEADY
+        cells.append("yes" if met else "no")
+    return "| " + " | ".join(str(c) for c in cells) + " |"
 
 
-def table(stats: list[dict]) -> str:
+def table(stats: list[dict], target: float | None = TARGET) -> str:
     head = (f"| run (law/unapplied layout) | seeds | updates | final | last {LAST} (seed mean) | best (seed mean) "
-            f"at env steps | last {LAST} / best | training s | final >= {TARGET:.0f} and last {LAST} >= "
-            f"{STEADY} x best |")
-    return "\n".join([head, "|---|---|---|---|---|---|---|---|---|", *(row(s) for s in stats)])
+            f"at env steps | last {LAST} / best | training s |")
+    if target is not None:
+        head += f" final >= {target:.0f} and last {LAST} >= {STEADY} x best |"
+    rule = "|---" * (head.count("|") - 1) + "|"
+    return "\n".join([head, rule, *(row(s, target) for s in stats)])
 
 
-def figure(stats: list[dict], path: str) -> None:
+def figure(stats: list[dict], path: str, target: float | None, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -77,10 +86,11 @@ def figure(stats: list[dict], path: str) -> None:
         steps, mean, sem, _ = curve(os.path.join(os.path.dirname(path), s["name"]))
         ax.plot(steps, mean, label=s["label"])
         ax.fill_between(steps, mean - sem, mean + sem, alpha=0.2)
-    ax.axhline(TARGET, color="k", ls="--", lw=0.8, label=f"paper {TARGET:.0f}")
+    if target is not None:
+        ax.axhline(target, color="k", ls="--", lw=0.8, label=f"target {target:.0f}")
     ax.set_xlabel("env steps per seed")
     ax.set_ylabel("eval return (mean ± s.e.m.)")
-    ax.set_title("hopper, uniform delay")
+    ax.set_title(title)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -90,15 +100,22 @@ def figure(stats: list[dict], path: str) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="results/front_door")
+    parser.add_argument("--target", default=str(TARGET), help="final return to reach, or 'none' (default: %(default)s)")
+    parser.add_argument("--title", default="hopper, uniform delay")
     args = parser.parse_args(argv)
+    try:
+        target = None if args.target == "none" else float(args.target)
+    except ValueError:
+        raise SystemExit(f"error: --target {args.target!r} is not a number or 'none'") from None
     dirs = sorted(os.path.join(args.out, n) for n in os.listdir(args.out)
                   if os.path.isfile(os.path.join(args.out, n, "eval.jsonl")))
     if not dirs:
         raise SystemExit(f"error: no run directory with an eval.jsonl under {args.out}")
     stats = [run_stats(d) for d in dirs]
-    figure(stats, os.path.join(args.out, "curves.png"))
+    figure(stats, os.path.join(args.out, "curves.png"), target, args.title)
     with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
-        f.write("# The front door, long runs\n\n" + table(stats) + "\n\n![learning curves](curves.png)\n")
+        f.write(f"# {args.title}\n\nMean ± s.e.m. over seeds.\n\n" + table(stats, target)
+                + "\n\n![learning curves](curves.png)\n")
     print(f"wrote {os.path.join(args.out, 'RESULTS.md')}")
     return 0
 

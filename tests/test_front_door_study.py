@@ -50,7 +50,7 @@ def test_the_table_holds_the_targets_against_a_numpy_reading(tmp_path):
         final = curves[-1]
         assert cells[3] == f"{final.mean():.1f} ± {final.std(ddof=1) / 2:.1f}"
         assert cells[4] == f"{mean[-5:].mean():.1f}"
-        assert cells[5] == f"{mean.max():.1f} at {(mean.argmax() + 1) * 0.5:.1f}M"
+        assert cells[5] == f"{mean.max():.1f} at {(mean.argmax() + 1) * 0.5:.2f}M"
         ok = final.mean() >= 2827 and mean[-5:].mean() >= 0.9 * mean.max()
         assert cells[-1] == ("yes" if ok else "no")
     assert rows[0].startswith("| send/fallback 4096x204 ") and rows[0].endswith("| yes |")
@@ -92,3 +92,15 @@ def test_start_train_runs_named_streams_and_packs_them_without_checkpoints(tmp_p
         names = tar.getnames()
     assert {"study/one/eval.jsonl", "study/two/eval.jsonl"} <= set(names)
     assert not any("checkpoints" in n for n in names)
+
+
+def test_without_a_target_there_is_no_target_column_and_negative_returns_have_no_ratio(tmp_path):
+    _fake_run(tmp_path / "a", np.full((6, 4), -300.0))
+    front_door_study.main(["--out", str(tmp_path), "--target", "none", "--title", "pendulum"])
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert text.startswith("# pendulum\n")
+    head, rule, line = [x for x in text.splitlines() if x.startswith("|")]
+    assert "final >=" not in head and head.count("|") == rule.count("|") == line.count("|") == 9
+    assert line.split("|")[7].strip() == "-"  # last 5 / best means nothing below zero
+    with pytest.raises(SystemExit, match="--target 'x'"):
+        front_door_study.main(["--out", str(tmp_path), "--target", "x"])

@@ -136,3 +136,19 @@ def test_cpu_sweep_table_in_usage_is_what_the_runs_give(tmp_path):
     assert rows == _table_after(committed, "| policy |") and len(rows) == 4
     with open(os.path.join(ROOT, "docs", "USAGE.md")) as f:
         assert _table_after(f.read(), "| policy |") == rows
+
+
+def test_long_run_tables_in_the_docs_are_what_the_runs_give(tmp_path, docs):
+    """``front_door_study.py`` on a copy of each committed long-run directory writes its
+    committed RESULTS.md, and docs/RESULTS.md holds its rows."""
+    import front_door_study
+
+    for name, flags in (("pendulum_uniform", ["--target", "none", "--title", "pendulum, uniform delay (CPU)"]),):
+        out = tmp_path / name
+        shutil.copytree(os.path.join(ROOT, "results", name), out)
+        front_door_study.main(["--out", str(out), *flags])
+        generated = (out / "RESULTS.md").read_text()
+        with open(os.path.join(ROOT, "results", name, "RESULTS.md")) as f:
+            assert f.read() == generated
+        rows = _table_after(generated, "| run (law/unapplied layout) |")
+        assert len(rows) >= 2 and all(row in docs for row in rows)
