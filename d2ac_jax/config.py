@@ -343,17 +343,25 @@ class TrainConfig(LearnerConfig):
         """Vector steps per chunk (between logs): ``log_every`` env steps, at least one."""
         return max(1, self.log_every // self.num_envs)
 
+    def total_iterations_for(self, window: int) -> int:
+        """Vector steps after the warm-up of ``window``: ``total_steps`` rounded up to whole chunks."""
+        warm = self.warmup_iterations_for(window) * self.num_envs
+        iters = math.ceil(max(0, self.total_steps - warm) / self.num_envs)
+        return math.ceil(iters / self.chunk_iterations) * self.chunk_iterations
+
     @property
     def total_iterations(self) -> int:
-        """Vector steps after the warm-up: ``total_steps`` rounded up to whole chunks."""
-        iters = math.ceil(max(0, self.total_steps - self.warmup_iterations * self.num_envs) / self.num_envs)
-        return math.ceil(iters / self.chunk_iterations) * self.chunk_iterations
+        return self.total_iterations_for(self.window)
+
+    def schedule_updates_for(self, window: int) -> int:
+        """The run's critic updates, at least 1 (a run with none is refused by the trainer with its own error)."""
+        return max(1, self.total_iterations_for(window) * self.updates_per_step)
 
     def agent(self, obs_size: int, action_size: int) -> AgentConfig:
         actor, critic = history_lengths(ALGORITHMS[self.algo], self.total_delay)
         return AgentConfig(obs_size=obs_size, action_size=action_size, history_size=self.history_size,
                            actor_history=actor, critic_history=critic,
-                           schedule_updates=self.total_iterations * self.updates_per_step,
+                           schedule_updates=self.schedule_updates_for(self.window),
                            **{k: getattr(self, k) for k in LEARNER_KEYS})
 
     def replace(self, **changes) -> "TrainConfig":

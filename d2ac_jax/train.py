@@ -28,7 +28,8 @@ from typing import Callable
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
-# Keys that may change when resuming: they do not change the state's shapes or the update.
+# Keys that may change when resuming: they do not change the state's shapes or the update
+# (but under lr_schedule: linear, total_steps and log_every move where the rate reaches 0).
 RESUMABLE_KEYS = ("total_steps", "eval_every", "eval_episodes", "eval_undelayed", "eval_alongside", "eval_slots",
                   "checkpoint_every", "keep_checkpoints", "log_every")
 MAX_AUTO_EVAL_SLOTS = 16

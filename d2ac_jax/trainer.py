@@ -36,7 +36,7 @@ from flax import struct
 from d2ac_jax import buffer as buffer_lib
 from d2ac_jax.agents.actor_critic import ACTOR_METRICS, Agent, AgentState, make_agent
 from d2ac_jax import delays as delays_lib
-from d2ac_jax.config import TrainConfig
+from d2ac_jax.config import AgentConfig, TrainConfig
 from d2ac_jax.envs import TrainingEnv, make_env
 from d2ac_jax.envs.training import AutoResetState
 from d2ac_jax.evaluation import EvalEpisodes, Evaluator, make_evaluator, merge_slots, split_slots
@@ -75,6 +75,7 @@ class Trainer:
     config: TrainConfig = struct.field(pytree_node=False)
     env: TrainingEnv = struct.field(pytree_node=False)
     agent: Agent = struct.field(pytree_node=False)
+    agent_config: AgentConfig = struct.field(pytree_node=False)  # the program's learner (sized for its largest delay)
     delay_table: DelayTable
     init: Callable[..., TrainState] = struct.field(pytree_node=False)
     run: Callable[[TrainState, int], tuple[TrainState, dict]] = struct.field(pytree_node=False)
@@ -219,10 +220,12 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
     window = max(c.window for c in settings)
     # Inputs and history sized for the largest setting (the only one, without a sweep).
     per_setting = [c.agent(env.observation_size, env.action_size) for c in settings]
+    # The learning-rate schedule spans the program's updates: its warm-up is the largest window's.
     agent_config = dataclasses.replace(
         per_setting[0], history_size=max(a.history_size for a in per_setting),
         actor_history=max(a.actor_history for a in per_setting),
-        critic_history=max(a.critic_history for a in per_setting))
+        critic_history=max(a.critic_history for a in per_setting),
+        schedule_updates=config.schedule_updates_for(window))
     agent = make_agent(agent_config)
     augmented = agent_config.history_size > 0
     stamped = agent_config.reads_action_lag
@@ -352,5 +355,5 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         metrics["episodes"] = count
         return state, riders, metrics
 
-    return Trainer(config=config, env=env, agent=agent, delay_table=delay_table, init=init, run=run,
-                   evaluator=evaluator, run_alongside=run_alongside)
+    return Trainer(config=config, env=env, agent=agent, agent_config=agent_config, delay_table=delay_table,
+                   init=init, run=run, evaluator=evaluator, run_alongside=run_alongside)

@@ -31,8 +31,11 @@ LAST, STEADY = 5, 0.9
 
 
 def label(directory: str) -> str:
-    """``law/unapplied[/return] NxU[ lr linear]`` from the run's summary config."""
-    c = json.load(open(os.path.join(directory, "summary.json")))["config"]
+    """``law/unapplied[/return] NxU[ lr linear]`` from the run's ``config.yaml`` (written at its start)."""
+    import yaml
+
+    with open(os.path.join(directory, "config.yaml")) as f:
+        c = yaml.safe_load(f)
     law = f"{c.get('sdr_law', 'send')}/{c.get('sdr_unapplied', 'fallback')}"
     law += "" if c.get("sdr_return", "single") == "single" else f"/{c['sdr_return']}"
     lr = "" if c.get("lr_schedule", "constant") == "constant" else f" lr {c['lr_schedule']}"
@@ -42,7 +45,8 @@ def label(directory: str) -> str:
 def run_stats(directory: str) -> dict:
     """The numbers of one row; ``final`` is (mean, sem) over seeds at the last evaluation."""
     steps, mean, _, seeds = curve(directory)
-    summary = json.load(open(os.path.join(directory, "summary.json")))
+    path = os.path.join(directory, "summary.json")  # written at the end: a running or killed run has none
+    summary = json.load(open(path)) if os.path.exists(path) else {}
     final = mean_and_sem(summary["eval_return_per_seed"]) if summary.get("finished") else None
     best = int(np.argmax(mean))
     last = float(np.mean(mean[-LAST:]))
@@ -58,7 +62,8 @@ def row(s: dict, target: float | None) -> str:
     fin = "unfinished" if s["final"] is None else f"{s['final'][0]:.1f} ± {s['final'][1]:.1f}"
     steady = "-" if s["steady"] is None else f"{s['steady']:.2f}"
     wall = "-" if s["wall_s"] is None else f"{s['wall_s']:.0f}"
-    cells = [s["label"], s["seeds"], f"{s['updates']:,}", fin, f"{s['last']:.1f}",
+    updates = "-" if s["updates"] is None else f"{s['updates']:,}"
+    cells = [s["label"], s["seeds"], updates, fin, f"{s['last']:.1f}",
              f"{s['best']:.1f} at {s['best_at'] / 1e6:.2f}M", steady, wall]
     if target is not None:
         met = s["final"] is not None and s["final"][0] >= target and (s["steady"] or 0) >= STEADY

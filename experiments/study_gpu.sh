@@ -14,8 +14,9 @@
 # 4 seeds: NAME "--env hopper --delay uniform --seeds 4"). $PYTHONPATH must already hold the wheels (the
 # device's install line); it is kept, with the code's copy in front.
 # wait: returns when no stream runs or SECONDS have passed, prints each stream's last lines,
-# and packs $STUDY without checkpoints into $OUT/study.tgz (unpack the run directories into
-# results/sdr_law/). The machine must not go idle between calls: chain them.
+# and packs $STUDY without checkpoints into $OUT/study.tgz (unpack study run directories into
+# results/sdr_law/, train ones into results/front_door/). The machine must not go idle between
+# calls: chain them. start and start-train exit 1 when a stream has died within 5 s.
 set -uo pipefail
 STUDY=$(realpath -m "${STUDY:-/tmp/study}")
 CODE=${STUDY}_code
@@ -27,7 +28,8 @@ running() { pgrep -f "(sdr_law_study\.py|d2ac_jax\.train) --out $STUDY(/[^ ]*)?(
 # prepare N: refuse a second set of streams, copy the code, record the device; prints each stream's memory fraction
 prepare() {
   running && { echo "error: a stream already writes to $STUDY" >&2; exit 2; }
-  rm -rf "$CODE" "$STUDY"/stream*.log && mkdir -p "$CODE" "$STUDY" && cp -r d2ac_jax experiments configs "$CODE/"
+  rm -rf "$CODE" "$STUDY"/stream*.log "$STUDY"/stream*.pid && mkdir -p "$CODE" "$STUDY" && cp -r d2ac_jax experiments configs "$CODE/" \
+    || { echo "error: cannot prepare $STUDY and $CODE" >&2; exit 2; }
   { date -u; command -v nvidia-smi > /dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version \
       --format=csv,noheader; PYTHONPATH=$CODE:${PYTHONPATH:-} "$PY" -c \
       "import jax; print('jax', jax.__version__, jax.devices())"; } > "$STUDY/device.txt" 2>&1
@@ -38,14 +40,23 @@ prepare() {
 launch() {
   local i=$1 fraction=$2
   shift 2
-  (cd "$CODE" && PYTHONPATH=$CODE:${PYTHONPATH:-} XLA_PYTHON_CLIENT_MEM_FRACTION=$fraction \
-    setsid nohup "$PY" "$@" > "$STUDY/stream$i.log" 2>&1 < /dev/null &)
+  # $! is the stream's own process: setsid and nohup exec into it
+  (cd "$CODE" || exit 2; PYTHONPATH=$CODE:${PYTHONPATH:-} XLA_PYTHON_CLIENT_MEM_FRACTION=$fraction \
+    setsid nohup "$PY" "$@" > "$STUDY/stream$i.log" 2>&1 < /dev/null & echo $! > "$STUDY/stream$i.pid")
 }
 
 show_started() {
   sleep 5
   cat "$STUDY/device.txt"
-  for f in "$STUDY"/stream*.log; do echo "== $f"; tail -n 2 "$f"; done
+  local dead=0
+  for f in "$STUDY"/stream*.log; do
+    echo "== $f"; tail -n 2 "$f"
+    # a stream that is gone already and did not finish cleanly (bad flags, a taken run directory)
+    if ! kill -0 "$(cat "${f%.log}.pid")" 2> /dev/null && ! grep -qE '^(done|wrote) ' "$f"; then
+      echo "error: stream ${f##*/} ended at once" >&2; dead=1
+    fi
+  done
+  return $dead
 }
 
 case "${1:-}" in
@@ -65,8 +76,12 @@ case "${1:-}" in
   start-train)
     shift
     [ $# -ge 2 ] && [ $(($# % 2)) -eq 0 ] || { echo "error: start-train needs NAME \"TRAIN ARGS\" pairs" >&2; exit 2; }
+    names=" "
     for ((j = 1; j <= $#; j += 2)); do
-      [[ "${!j}" =~ ^[A-Za-z0-9_.-]+$ ]] || { echo "error: run name '${!j}' is not [A-Za-z0-9_.-]+" >&2; exit 2; }
+      [[ "${!j}" =~ ^[A-Za-z0-9_][A-Za-z0-9_.-]*$ ]] \
+        || { echo "error: run name '${!j}' is not a letter, digit or _ then [A-Za-z0-9_.-]*" >&2; exit 2; }
+      [[ "$names" == *" ${!j} "* ]] && { echo "error: run name '${!j}' is given twice" >&2; exit 2; }
+      names+="${!j} "
     done
     fraction=$(prepare $(($# / 2))) || exit 2
     i=0

@@ -8,6 +8,7 @@ import tarfile
 
 import numpy as np
 import pytest
+import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "experiments"))
@@ -22,13 +23,17 @@ TINY = ("--env point --total-steps 600 --num-envs 4 --set updates_per_step=1 --s
 def _fake_run(directory, curves, law="send", layout=(4096, 204), finished=True):
     """A run directory as the trainer writes it: ``curves`` [evaluations, seeds] of eval returns."""
     os.makedirs(directory)
+    config = {"sdr_law": law, "sdr_unapplied": "fallback", "sdr_return": "single", "num_envs": layout[0],
+              "updates_per_step": layout[1]}
+    with open(os.path.join(directory, "config.yaml"), "w") as f:
+        yaml.safe_dump(config, f)
     with open(os.path.join(directory, "eval.jsonl"), "w") as f:
         for i, per_seed in enumerate(curves):
             for seed, value in enumerate(per_seed):
                 f.write(json.dumps({"seed": seed, "delay": None, "env_steps": (i + 1) * 500_000, "updates": i,
                                     "return_mean": value, "return_sem": 0.0}) + "\n")
-    config = {"sdr_law": law, "sdr_unapplied": "fallback", "sdr_return": "single", "num_envs": layout[0],
-              "updates_per_step": layout[1]}
+    if finished is None:  # still running (or killed): the trainer writes summary.json at the end
+        return
     with open(os.path.join(directory, "summary.json"), "w") as f:
         json.dump({"finished": finished, "updates": 1000, "wall_time_s": 12.0, "config": config,
                    "eval_return_per_seed": list(curves[-1])}, f)
@@ -57,16 +62,26 @@ def test_the_table_holds_the_targets_against_a_numpy_reading(tmp_path):
     assert rows[1].startswith("| hindsight/fallback 1024x51 ") and rows[1].endswith("| no |")  # 2900 < 0.9 x 3500
 
 
-def test_an_unfinished_run_has_no_final_and_never_meets_the_target(tmp_path):
-    _fake_run(tmp_path / "a", np.full((6, 4), 4000.0), finished=False)
+@pytest.mark.parametrize("finished", [False, None])  # None: no summary.json yet
+def test_an_unfinished_run_has_no_final_and_never_meets_the_target(tmp_path, finished):
+    _fake_run(tmp_path / "a", np.full((6, 4), 4000.0), finished=finished)
     front_door_study.main(["--out", str(tmp_path)])
     (line,) = [x for x in (tmp_path / "RESULTS.md").read_text().splitlines() if x.startswith("| send")]
     assert "| unfinished |" in line and line.endswith("| no |")
+    assert "| 4000.0 at 0.50M |" in line  # the curve so far still counts
 
 
 def test_an_empty_directory_is_one_error_line(tmp_path):
     with pytest.raises(SystemExit, match="no run directory"):
         front_door_study.main(["--out", str(tmp_path)])
+
+
+def _alive(tmp_path, i):
+    try:
+        os.kill(int((tmp_path / "study" / f"stream{i}.pid").read_text()), 0)
+        return True
+    except (OSError, ValueError):
+        return False
 
 
 def _study_gpu(tmp_path, *args):
@@ -77,8 +92,9 @@ def _study_gpu(tmp_path, *args):
 
 
 def test_start_train_runs_named_streams_and_packs_them_without_checkpoints(tmp_path):
-    bad = _study_gpu(tmp_path, "start-train", "a", TINY, "b c", TINY)
-    assert bad.returncode == 2 and "run name 'b c'" in bad.stderr
+    for names, why in ((("a", "b c"), "run name 'b c'"), (("..", "a"), "run name '..'"), (("a", "a"), "given twice")):
+        bad = _study_gpu(tmp_path, "start-train", names[0], TINY, names[1], TINY)
+        assert bad.returncode == 2 and why in bad.stderr, bad.stderr
     assert not (tmp_path / "study").exists()  # refused before any stream started
     started = _study_gpu(tmp_path, "start-train", "one", TINY, "two", TINY + " --seeds 2")
     assert started.returncode == 0, started.stdout + started.stderr
@@ -104,3 +120,18 @@ def test_without_a_target_there_is_no_target_column_and_negative_returns_have_no
     assert line.split("|")[7].strip() == "-"  # last 5 / best means nothing below zero
     with pytest.raises(SystemExit, match="--target 'x'"):
         front_door_study.main(["--out", str(tmp_path), "--target", "x"])
+
+
+def test_a_stream_that_dies_at_once_fails_the_start_and_a_running_one_refuses_another(tmp_path):
+    long = TINY.replace("--total-steps 600", "--total-steps 10000000")
+    proc = _study_gpu(tmp_path, "start-train", "long", long, "bad", TINY + " --no-such-flag")
+    try:
+        assert proc.returncode == 1 and "stream stream2.log ended at once" in proc.stderr, proc.stdout + proc.stderr
+        assert "stream1.log ended" not in proc.stderr and _alive(tmp_path, 1)
+        again = _study_gpu(tmp_path, "start-train", "other", TINY)
+        assert again.returncode == 2 and "a stream already writes" in again.stderr
+        assert not (tmp_path / "study" / "other").exists()
+    finally:
+        os.kill(int((tmp_path / "study" / "stream1.pid").read_text()), 15)
+    done = _study_gpu(tmp_path, "wait", "60")
+    assert "DONE" in done.stdout

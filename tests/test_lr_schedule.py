@@ -97,3 +97,27 @@ def test_bad_values_are_refused_by_name():
         TrainConfig(env="point", lr_schedule="cosine")
     with pytest.raises(ConfigError, match="lr_schedule: linear needs"):
         AgentConfig(obs_size=OBS, action_size=ACT, lr_schedule="linear")
+
+
+def test_a_delay_sweep_schedules_the_programs_updates_whatever_its_order():
+    # constant:1 alone would warm up 5 vector steps (100 / 20 envs), constant:10 11 (its window):
+    # the program warms up 11 for both, then trains ceil((1000 - 220) / 20) = 39, rounded up to
+    # chunks of 10: 40 vector steps of 1 update.
+    from d2ac_jax.train import Schedule
+    from d2ac_jax.trainer import make_train
+
+    for sweep in (("constant:1", "constant:10"), ("constant:10", "constant:1")):
+        cfg = TrainConfig(env="point", algo="d2ac", delay_sweep=sweep, num_envs=20, warmup_steps=100,
+                          total_steps=1000, log_every=200, lr_schedule="linear", buffer_size=2000, batch_size=8,
+                          hidden=(8,))
+        sched = Schedule.of(cfg)
+        assert sched.updates(sched.total_iterations) == 40
+        assert make_train(cfg).agent_config.schedule_updates == 40, sweep
+
+
+def test_a_run_that_ends_in_its_warm_up_gets_the_warm_up_error_not_the_schedules(tmp_path):
+    from d2ac_jax.train import main
+
+    code = main(["--env", "point", "--total-steps", "100", "--set", "warmup_steps=1000", "--set",
+                 "buffer_size=2000", "--set", "lr_schedule=linear", "--out", str(tmp_path / "run"), "--dry-run"])
+    assert code == 2
