@@ -44,18 +44,17 @@ def label(directory: str) -> str:
 
 def run_stats(directory: str) -> dict:
     """The numbers of one row; ``final`` is (mean, sem) over seeds at the last evaluation."""
-    steps, mean, _, seeds = curve(directory)
+    steps, mean, sem, seeds = curve(directory)
     path = os.path.join(directory, "summary.json")  # written at the end: a running or killed run has none
     summary = json.load(open(path)) if os.path.exists(path) else {}
     final = mean_and_sem(summary["eval_return_per_seed"]) if summary.get("finished") else None
     best = int(np.argmax(mean))
     last = float(np.mean(mean[-LAST:]))
-    return {"label": label(directory), "name": os.path.basename(directory), "seeds": seeds,
-            "updates": summary.get("updates"), "finished": bool(summary.get("finished")),
+    return {"label": label(directory), "seeds": seeds, "updates": summary.get("updates"),
             "wall_s": summary.get("wall_time_s"), "final": final, "best": float(mean[best]),
             "best_at": int(steps[best]), "last": last,
             "steady": last / float(mean[best]) if mean[best] > 0 else None,
-            "curve": (steps, mean)}
+            "curve": (steps, mean, sem)}
 
 
 def row(s: dict, target: float | None) -> str:
@@ -88,7 +87,7 @@ def figure(stats: list[dict], path: str, target: float | None, title: str) -> No
 
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     for s in stats:
-        steps, mean, sem, _ = curve(os.path.join(os.path.dirname(path), s["name"]))
+        steps, mean, sem = s["curve"]
         ax.plot(steps, mean, label=s["label"])
         ax.fill_between(steps, mean - sem, mean + sem, alpha=0.2)
     if target is not None:
