@@ -7,7 +7,8 @@ Reads every run directory under ``--out`` (each ``python -m d2ac_jax.train --env
 --delay uniform --seeds 4 ...``, e.g. started on a GPU by ``experiments/study_gpu.sh
 start-train``) and writes ``OUT/RESULTS.md`` and ``OUT/curves.png``. Per run: the final
 evaluation return (mean ± s.e.m. over seeds), the seed-mean curve's best and the mean of its
-last ``LAST`` evaluations, and whether both targets hold: final >= ``TARGET`` (the paper's
+last ``LAST`` evaluations, the critic's mean Q at the last training log (seed mean;
+how far the target looks ahead shows in it), and whether both targets hold: final >= ``TARGET`` (the paper's
 Hopper uniform D2AC; ``--target``) and last-``LAST`` mean >= ``STEADY`` x best (for positive returns).
 """
 
@@ -25,6 +26,7 @@ sys.path.insert(0, os.path.dirname(HERE))
 
 from d2ac_jax.evaluation import mean_and_sem  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
+from d2ac_jax.run_log import read_jsonl  # noqa: E402
 
 TARGET = 2827.0  # paper, Table 1: D2AC on Hopper under the uniform delay
 LAST, STEADY = 5, 0.9
@@ -42,6 +44,15 @@ def label(directory: str) -> str:
     return f"{law} {c['num_envs']}x{c['updates_per_step']}{lr}"
 
 
+def last_q(directory: str) -> float | None:
+    """Seed mean of ``q_mean`` in the last training log (``train.jsonl``), or None without one."""
+    rows = [r for r in read_jsonl(os.path.join(directory, "train.jsonl")) if "q_mean" in r]
+    if not rows:
+        return None
+    last = max(r["env_steps"] for r in rows)
+    return float(np.mean([r["q_mean"] for r in rows if r["env_steps"] == last]))
+
+
 def run_stats(directory: str) -> dict:
     """The numbers of one row; ``final`` is (mean, sem) over seeds at the last evaluation."""
     steps, mean, sem, seeds = curve(directory)
@@ -53,7 +64,7 @@ def run_stats(directory: str) -> dict:
     return {"label": label(directory), "seeds": seeds, "updates": summary.get("updates"),
             "wall_s": summary.get("wall_time_s"), "final": final, "best": float(mean[best]),
             "best_at": int(steps[best]), "last": last,
-            "steady": last / float(mean[best]) if mean[best] > 0 else None,
+            "steady": last / float(mean[best]) if mean[best] > 0 else None, "q": last_q(directory),
             "curve": (steps, mean, sem)}
 
 
@@ -62,8 +73,9 @@ def row(s: dict, target: float | None) -> str:
     steady = "-" if s["steady"] is None else f"{s['steady']:.2f}"
     wall = "-" if s["wall_s"] is None else f"{s['wall_s']:.0f}"
     updates = "-" if s["updates"] is None else f"{s['updates']:,}"
+    q = "-" if s["q"] is None else f"{s['q']:.1f}"
     cells = [s["label"], s["seeds"], updates, fin, f"{s['last']:.1f}",
-             f"{s['best']:.1f} at {s['best_at'] / 1e6:.2f}M", steady, wall]
+             f"{s['best']:.1f} at {s['best_at'] / 1e6:.2f}M", steady, q, wall]
     if target is not None:
         met = s["final"] is not None and s["final"][0] >= target and (s["steady"] or 0) >= STEADY
         cells.append("yes" if met else "no")
@@ -72,7 +84,7 @@ def row(s: dict, target: float | None) -> str:
 
 def table(stats: list[dict], target: float | None = TARGET) -> str:
     head = (f"| run (law/unapplied layout) | seeds | updates | final | last {LAST} (seed mean) | best (seed mean) "
-            f"at env steps | last {LAST} / best | training s |")
+            f"at env steps | last {LAST} / best | critic Q, last log | training s |")
     if target is not None:
         head += f" final >= {target:.0f} and last {LAST} >= {STEADY} x best |"
     rule = "|---" * (head.count("|") - 1) + "|"

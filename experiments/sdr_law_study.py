@@ -128,14 +128,29 @@ def cell(mean: float, sem: float, bold: bool) -> str:
     return f"**{text}**" if bold else text
 
 
-def run_dirs(out: str, env: str, variants: list[str], references: dict[str, str]) -> dict[str, str]:
-    """label -> run directory with an ``eval.jsonl``: the study's variants, then ``env``'s references."""
-    dirs = {v: run_dir(out, env, v) for v in variants}
+def run_dirs(out: str, env: str, variants: list[str], references: dict[str, list[str]]) -> dict[str, list[str]]:
+    """label -> run directories with an ``eval.jsonl``: the study's variants, then ``env``'s references.
+
+    A reference may span several directories (a program split by delays, as the paper
+    table's ``<env>_<algo>_part<i>``): its delays are read from each.
+    """
+    dirs = {v: [run_dir(out, env, v)] for v in variants}
     dirs.update({label.split(":", 1)[1]: d for label, d in references.items() if label.split(":", 1)[0] == env})
-    return {v: d for v, d in dirs.items() if os.path.exists(os.path.join(d, "eval.jsonl"))}
+    return {v: d for v, d in dirs.items() if all(os.path.exists(os.path.join(x, "eval.jsonl")) for x in d)}
 
 
-def stats_table(header: str, dirs: dict[str, str], stats: dict) -> list[str]:
+def returns_of(directories: list[str], last: int = 1) -> dict[str, list[float]]:
+    """:func:`final_returns` of each directory, merged by delay (each delay from one directory)."""
+    merged: dict[str, list[float]] = {}
+    for directory in directories:
+        for delay, values in final_returns(directory, last).items():
+            if delay in merged:
+                raise SystemExit(f"error: delay {delay} is in more than one of {', '.join(directories)}")
+            merged[delay] = values
+    return merged
+
+
+def stats_table(header: str, dirs: dict[str, list[str]], stats: dict) -> list[str]:
     """One markdown table: a row per variant, ``mean ± sem`` per delay, bold within one s.e.m. of the best."""
     have = list(dirs)
     lines = [f"| {header} | " + " | ".join(DELAYS) + " |", "|---|" + "---|" * len(DELAYS)]
@@ -149,21 +164,22 @@ def stats_table(header: str, dirs: dict[str, str], stats: dict) -> list[str]:
             best_sem = next(stats[u][d][1] for u in have if d in stats[u] and stats[u][d][0] == best)
             m, s = stats[v][d]
             row.append(cell(m, s, m >= best - best_sem))
-        steps = json.load(open(os.path.join(dirs[v], "summary.json"))).get("updates", "?")
-        lines.append(f"| {v}{'' if finished(dirs[v]) else f' (unfinished, {steps} updates)'} | "
+        steps = json.load(open(os.path.join(dirs[v][0], "summary.json"))).get("updates", "?")
+        done = all(finished(x) for x in dirs[v])
+        lines.append(f"| {v}{'' if done else f' (unfinished, {steps} updates)'} | "
                      + " | ".join(row) + " |")
     return lines
 
 
-def table(out: str, envs: list[str], variants: list[str], references: dict[str, str]) -> str:
+def table(out: str, envs: list[str], variants: list[str], references: dict[str, list[str]]) -> str:
     lines = []
     for env in envs:
         dirs = run_dirs(out, env, variants, references)
         have = list(dirs)
         if not have:
             continue
-        stats = {v: {d: mean_and_sem(r) for d, r in final_returns(dirs[v]).items()} for v in have}
-        late = {v: {d: mean_and_sem(r) for d, r in final_returns(dirs[v], LATE).items()} for v in have}
+        stats = {v: {d: mean_and_sem(r) for d, r in returns_of(dirs[v]).items()} for v in have}
+        late = {v: {d: mean_and_sem(r) for d, r in returns_of(dirs[v], LATE).items()} for v in have}
         lines += [f"### {env}", "", *stats_table("variant (law/unapplied[/return][/layout][/tag])", dirs, stats), ""]
         lines += [f"Mean of each seed's last {LATE} evaluations:", "",
                   *stats_table(f"variant, last {LATE}", dirs, late)]
@@ -183,7 +199,7 @@ def table(out: str, envs: list[str], variants: list[str], references: dict[str, 
     return "\n".join(lines)
 
 
-def figure(out: str, env: str, variants: list[str], references: dict[str, str]) -> None:
+def figure(out: str, env: str, variants: list[str], references: dict[str, list[str]]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -196,10 +212,13 @@ def figure(out: str, env: str, variants: list[str], references: dict[str, str]) 
     fig, axes = plt.subplots(1, len(DELAYS), figsize=(4 * len(DELAYS), 3.2), sharey=True)
     for ax, d in zip(axes, DELAYS):
         for v in have:
-            directory = dirs[v]
-            try:
-                steps, mean, sem, _ = curve(directory, delay=d)
-            except ValueError:
+            for directory in dirs[v]:
+                try:
+                    steps, mean, sem, _ = curve(directory, delay=d)
+                except ValueError:  # not this directory's delay
+                    continue
+                break
+            else:
                 continue
             ax.plot(steps, mean, label=v)
             ax.fill_between(steps, mean - sem, mean + sem, alpha=0.2)
@@ -225,7 +244,8 @@ def main(argv=None) -> int:
     parser.add_argument("--table-only", action="store_true")
     parser.add_argument("--reference", action="append", default=[], metavar="ENV:LABEL=DIR",
                         help="a finished run directory of the same delays and seeds to put beside the variants "
-                             "(e.g. the paper table's send/fallback runs); repeatable")
+                             "(e.g. the paper table's send/fallback runs); repeatable, and a label given "
+                             "twice reads its delays from each directory (a program split in parts)")
     parser.add_argument("--tag", default="", help="names runs trained with extra flags (after --) in their directories")
     parser.add_argument("train_flags", nargs="*", help="after --: more flags for d2ac_jax.train, after the layout's "
                                                        "(e.g. -- --set critic_lr=3e-4); needs --tag")
@@ -237,7 +257,7 @@ def main(argv=None) -> int:
         label, sep, directory = item.partition("=")
         if not sep or ":" not in label or not os.path.isfile(os.path.join(directory, "eval.jsonl")):
             raise SystemExit(f"error: --reference {item!r} is not ENV:LABEL=DIR with DIR/eval.jsonl")
-        references[label] = directory
+        references.setdefault(label, []).append(directory)
     os.makedirs(args.out, exist_ok=True)
     rc = 0
     if not args.table_only:
@@ -257,7 +277,7 @@ def main(argv=None) -> int:
     with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
         f.write("# SDR target laws: final evaluation return\n\n"
                 "Mean ± s.e.m. over seeds at the last evaluation; bold: within one s.e.m. of the best.\n"
-                + "".join(f"Reference {label}: {d}.\n" for label, d in references.items()) + "\n"
+                + "".join(f"Reference {label}: {', '.join(d)}.\n" for label, d in references.items()) + "\n"
                 + body)
     print(f"wrote {os.path.join(args.out, 'RESULTS.md')}")
     return rc

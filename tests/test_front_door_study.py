@@ -71,6 +71,23 @@ def test_an_unfinished_run_has_no_final_and_never_meets_the_target(tmp_path, fin
     assert "| 4000.0 at 0.50M |" in line  # the curve so far still counts
 
 
+def test_the_critic_q_is_the_seed_mean_of_the_last_training_log(tmp_path):
+    rng = np.random.default_rng(1)
+    q = rng.uniform(40, 60, (3, 4))  # [logs, seeds]
+    _fake_run(tmp_path / "a", np.full((6, 4), 1000.0))
+    with open(tmp_path / "a" / "train.jsonl", "w") as f:
+        for i, per_seed in enumerate(q):
+            for seed, value in enumerate(per_seed):
+                f.write(json.dumps({"seed": seed, "delay": None, "env_steps": (i + 1) * 409_600,
+                                    "q_mean": value}) + "\n")
+    _fake_run(tmp_path / "b", np.full((6, 4), 1000.0), law="hindsight")  # no train.jsonl
+    front_door_study.main(["--out", str(tmp_path)])
+    head, _, a, b = [x for x in (tmp_path / "RESULTS.md").read_text().splitlines() if x.startswith("|")]
+    column = [c.strip() for c in head.strip("|").split("|")].index("critic Q, last log")
+    assert a.strip("|").split("|")[column].strip() == f"{q[-1].mean():.1f}"
+    assert b.strip("|").split("|")[column].strip() == "-"
+
+
 def test_an_empty_directory_is_one_error_line(tmp_path):
     with pytest.raises(SystemExit, match="no run directory"):
         front_door_study.main(["--out", str(tmp_path)])
@@ -116,7 +133,7 @@ def test_without_a_target_there_is_no_target_column_and_negative_returns_have_no
     text = (tmp_path / "RESULTS.md").read_text()
     assert text.startswith("# pendulum\n")
     head, rule, line = [x for x in text.splitlines() if x.startswith("|")]
-    assert "final >=" not in head and head.count("|") == rule.count("|") == line.count("|") == 9
+    assert "final >=" not in head and head.count("|") == rule.count("|") == line.count("|") == 10
     assert line.split("|")[7].strip() == "-"  # last 5 / best means nothing below zero
     with pytest.raises(SystemExit, match="--target 'x'"):
         front_door_study.main(["--out", str(tmp_path), "--target", "x"])

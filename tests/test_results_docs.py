@@ -98,7 +98,10 @@ def test_docs_show_every_env_learning_curve_figure(generated, generated_dir, doc
 
 
 SDR_LAW = os.path.join(ROOT, "results", "sdr_law")
-SDR_LAW_REFERENCE = "hopper:send/fallback (256 x 13)=results/paper/hopper_d2ac"
+# The paper table's D2AC runs (walker2d's program ran in two parts, two delays each).
+SDR_LAW_REFERENCES = ("hopper:send/fallback (256 x 13)=results/paper/hopper_d2ac",
+                      "walker2d:send/fallback (256 x 13)=results/paper/walker2d_d2ac_part1",
+                      "walker2d:send/fallback (256 x 13)=results/paper/walker2d_d2ac_part2")
 
 
 def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, docs):
@@ -108,17 +111,22 @@ def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, docs)
 
     out = tmp_path / "sdr_law"
     shutil.copytree(SDR_LAW, out)
-    label, _, directory = SDR_LAW_REFERENCE.partition("=")
-    sdr_law_study.main(["--out", str(out), "--envs", "hopper", "--table-only",
-                        "--reference", f"{label}={os.path.join(ROOT, directory)}"])
+    references = []
+    for item in SDR_LAW_REFERENCES:
+        label, _, directory = item.partition("=")
+        references += ["--reference", f"{label}={os.path.join(ROOT, directory)}"]
+    sdr_law_study.main(["--out", str(out), "--envs", "hopper,walker2d", "--table-only", *references])
     generated = (out / "RESULTS.md").read_text().splitlines()
     with open(os.path.join(SDR_LAW, "RESULTS.md")) as f:
         committed = f.read().splitlines()
     assert [l for l in generated if not l.startswith("Reference")] == \
         [l for l in committed if not l.startswith("Reference")]
     section = docs.split("## SDR target law", 1)[1]
-    for header in ("| variant (law/unapplied[/return][/layout][/tag]) |", "| variant, last 3 |", "| variant |"):
-        assert _table_after(section, header) == _table_after("\n".join(generated), header)
+    hopper, walker2d = "\n".join(generated).split("### walker2d")
+    for header in ("| variant (law/unapplied[/return][/layout][/tag]) |", "| variant |"):
+        assert _table_after(section, header) == _table_after(hopper, header)
+        rows = _table_after(walker2d, header)
+        assert rows and _table_after(section.split("Walker2d, the same budget", 1)[1], header) == rows
 
 
 def test_cpu_sweep_table_in_usage_is_what_the_runs_give(tmp_path):
@@ -143,7 +151,8 @@ def test_long_run_tables_in_the_docs_are_what_the_runs_give(tmp_path, docs):
     committed RESULTS.md, and docs/RESULTS.md holds its rows."""
     import front_door_study
 
-    for name, flags in (("pendulum_uniform", ["--target", "none", "--title", "pendulum, uniform delay (CPU)"]),):
+    for name, flags in (("pendulum_uniform", ["--target", "none", "--title", "pendulum, uniform delay (CPU)"]),
+                        ("front_door", [])):
         out = tmp_path / name
         shutil.copytree(os.path.join(ROOT, "results", name), out)
         front_door_study.main(["--out", str(out), *flags])

@@ -50,3 +50,45 @@ def test_a_layout_whose_warm_up_outlasts_a_chunk_is_refused():
     # 64 envs: 157 warm-up vector steps; 1000 updates each: chunks of 20 iterations.
     with pytest.raises(SystemExit, match="warm-up"):
         sdr_law_study.layout_flags("64x1000")
+
+
+def _fake_study_run(directory, delays, rng, seeds=4):
+    """A finished run directory with two evaluations per (delay, seed); returns the final returns."""
+    import json
+
+    os.makedirs(directory)
+    final = {}
+    with open(os.path.join(directory, "eval.jsonl"), "w") as f:
+        for step in (1000, 2000):
+            for d in delays:
+                for seed in range(seeds):
+                    value = float(rng.normal(1000, 100))
+                    final.setdefault(d, {})[seed] = value
+                    f.write(json.dumps({"seed": seed, "delay": d, "env_steps": step, "return_mean": value}) + "\n")
+    with open(os.path.join(directory, "summary.json"), "w") as f:
+        json.dump({"finished": True, "updates": 100}, f)
+    return {d: list(v.values()) for d, v in final.items()}
+
+
+def test_a_reference_given_twice_reads_its_delays_from_each_part(tmp_path):
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    out = tmp_path / "study"
+    _fake_study_run(str(out / "walker2d_hindsight_fallback"), sdr_law_study.DELAYS, rng)
+    first = _fake_study_run(str(tmp_path / "part1"), sdr_law_study.DELAYS[:2], rng)
+    second = _fake_study_run(str(tmp_path / "part2"), sdr_law_study.DELAYS[2:], rng)
+    refs = ["--reference", f"walker2d:send/fallback (ref)={tmp_path / 'part1'}",
+            "--reference", f"walker2d:send/fallback (ref)={tmp_path / 'part2'}"]
+    assert sdr_law_study.main(["--out", str(out), "--envs", "walker2d", "--table-only", *refs]) == 0
+    text = (out / "RESULTS.md").read_text()
+    row = next(x for x in text.splitlines() if x.startswith("| send/fallback (ref) |"))  # the final table
+    cells = [c.strip().strip("*") for c in row.strip("|").split("|")][1:]
+    for cell, d in zip(cells, sdr_law_study.DELAYS):
+        values = np.array({**first, **second}[d])
+        assert cell == f"{values.mean():.1f} ± {values.std(ddof=1) / 2:.1f}"
+    assert "part1" in text and "part2" in text  # the reference line names both
+    _fake_study_run(str(tmp_path / "part3"), sdr_law_study.DELAYS[1:2], rng)  # uniform again
+    with pytest.raises(SystemExit, match="more than one"):
+        sdr_law_study.main(["--out", str(out), "--envs", "walker2d", "--table-only", *refs,
+                            "--reference", f"walker2d:send/fallback (ref)={tmp_path / 'part3'}"])
