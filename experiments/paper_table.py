@@ -62,6 +62,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
 from d2ac_jax import delays as delays_lib  # noqa: E402
+from d2ac_jax.config import ALGORITHMS  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
 from d2ac_jax.run_log import read_jsonl  # noqa: E402
 
@@ -170,6 +171,19 @@ def _summary(run_dir: str) -> dict | None:
         return json.load(f)
 
 
+# The paper's SDR target, named in each SDR program's flags so that its runs keep it
+# whatever the configs' default law is (the arguments after -- come later and win).
+PAPER_SDR = ("--set", "sdr_law=send", "--set", "sdr_unapplied=fallback", "--set", "sdr_return=single")
+
+
+def start_args(env: str, algo: str, delays, seeds: int, run_dir: str, extra: list[str],
+               total_steps: int | None) -> list[str]:
+    """``d2ac_jax.train`` arguments that start one program afresh."""
+    args = ["--env", env, "--algo", algo, "--delays", ",".join(delays), "--seeds", str(seeds), "--out", run_dir,
+            *(PAPER_SDR if ALGORITHMS[algo].sdr else ()), *extra]
+    return args + (["--total-steps", str(total_steps)] if total_steps else [])
+
+
 def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: list[str],
                  time_limit: float | None, min_left: float = 60.0) -> bool:
     """Trains (or resumes) every group; returns True when all have finished.
@@ -200,10 +214,7 @@ def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: l
                 import shutil
 
                 shutil.rmtree(run_dir)
-            args = ["--env", env, "--algo", algo, "--delays", ",".join(delays), "--seeds", str(seeds),
-                    "--out", run_dir, *extra]
-            if total_steps:
-                args += ["--total-steps", str(total_steps)]
+            args = start_args(env, algo, delays, seeds, run_dir, extra, total_steps)
         if remaining is not None:
             args += ["--time-limit", str(int(remaining))]
         print(f"== {name}: {' '.join(args)}", flush=True)

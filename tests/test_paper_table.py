@@ -163,3 +163,24 @@ def test_markdown_compares_d2ac_with_every_other_method_present():
     assert "| hopper | gamma | DSAC | 1.0 | 3.2 | within the combined s.e.m. |" in text  # sqrt(10) = 3.16
     assert f"| hopper | gamma | BPQL | -20.0 | {math.sqrt(34):.1f} | BPQL ahead |" in text
     assert text.count("| walker2d | gamma |") == 1  # no D2AC run there: no comparison rows
+
+
+def test_sdr_programs_name_the_papers_target_law_and_others_need_none(tmp_path):
+    """A program of the paper table keeps the paper's SDR target whatever the configs' default
+    law, and flags after -- still win; programs without an SDR target get no SDR keys."""
+    from d2ac_jax.train import build_parser, resolve_config
+
+    def config(algo, extra=()):
+        q = paper_table.QUICK
+        args = paper_table.start_args("point", algo, ("gamma",), 2, str(tmp_path / algo), [*q["extra"], *extra],
+                                      q["total_steps"])
+        return args, resolve_config(build_parser().parse_args(args))
+
+    for algo in ("d2ac", "sac_sdr"):
+        args, cfg = config(algo)
+        assert "sdr_law=send" in args and (cfg.sdr_law, cfg.sdr_unapplied, cfg.sdr_return) == \
+            ("send", "fallback", "single")
+        assert config(algo, ["--set", "sdr_law=hindsight"])[1].sdr_law == "hindsight"
+    for algo in ("sac", "dsac", "sac_aug", "bpql"):
+        args, cfg = config(algo)
+        assert not any(a.startswith("sdr_") for a in args) and cfg.algo == algo
