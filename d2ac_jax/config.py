@@ -126,8 +126,10 @@ class LearnerConfig:
             raise ConfigError(f"sdr_return: unknown {self.sdr_return!r}; choose one of {', '.join(SDR_RETURNS)}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ConfigError(f"lr_schedule: unknown {self.lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}")
-        sdr_keys = (self.sdr_law, self.sdr_unapplied, self.sdr_return)
-        if not ALGORITHMS[self.algo].sdr and sdr_keys != ("send", "fallback", "single"):
+        sdr_keys = ("sdr_law", "sdr_unapplied", "sdr_return")
+        # Against the fields' defaults, so that a new default law leaves algorithms without SDR valid.
+        defaults = tuple(LearnerConfig.__dataclass_fields__[k].default for k in sdr_keys)
+        if not ALGORITHMS[self.algo].sdr and tuple(getattr(self, k) for k in sdr_keys) != defaults:
             with_sdr = ", ".join(name for name, spec in ALGORITHMS.items() if spec.sdr)
             raise ConfigError(f"sdr_law/sdr_unapplied/sdr_return: {self.algo} has no SDR target; "
                               f"they apply to {with_sdr}")
