@@ -127,9 +127,10 @@ class LearnerConfig:
         if self.lr_schedule not in LR_SCHEDULES:
             raise ConfigError(f"lr_schedule: unknown {self.lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}")
         sdr_keys = ("sdr_law", "sdr_unapplied", "sdr_return")
-        # Against the fields' defaults, so that a new default law leaves algorithms without SDR valid.
-        defaults = tuple(LearnerConfig.__dataclass_fields__[k].default for k in sdr_keys)
-        if not ALGORITHMS[self.algo].sdr and tuple(getattr(self, k) for k in sdr_keys) != defaults:
+        # Inert for algorithms without SDR: the fields' defaults, and the paper's target that
+        # their config.yaml files record (so they still load if the default law changes).
+        inert = {tuple(LearnerConfig.__dataclass_fields__[k].default for k in sdr_keys), ("send", "fallback", "single")}
+        if not ALGORITHMS[self.algo].sdr and tuple(getattr(self, k) for k in sdr_keys) not in inert:
             with_sdr = ", ".join(name for name, spec in ALGORITHMS.items() if spec.sdr)
             raise ConfigError(f"sdr_law/sdr_unapplied/sdr_return: {self.algo} has no SDR target; "
                               f"they apply to {with_sdr}")

@@ -164,8 +164,9 @@ def stats_table(header: str, dirs: dict[str, list[str]], stats: dict) -> list[st
             best_sem = next(stats[u][d][1] for u in have if d in stats[u] and stats[u][d][0] == best)
             m, s = stats[v][d]
             row.append(cell(m, s, m >= best - best_sem))
-        steps = json.load(open(os.path.join(dirs[v][0], "summary.json"))).get("updates", "?")
         done = all(finished(x) for x in dirs[v])
+        if not done:
+            steps = min(json.load(open(os.path.join(x, "summary.json"))).get("updates", 0) for x in dirs[v])
         lines.append(f"| {v}{'' if done else f' (unfinished, {steps} updates)'} | "
                      + " | ".join(row) + " |")
     return lines
@@ -271,9 +272,9 @@ def main(argv=None) -> int:
     all_variants = sorted({v for v in variants} | {
         name.split("_", 1)[1].replace("_", "/") for name in os.listdir(args.out)
         if os.path.isdir(os.path.join(args.out, name)) and name.split("_", 1)[0] in envs})
+    body = table(args.out, envs, all_variants, references)  # first: it refuses a delay found in two parts
     for env in envs:
         figure(args.out, env, all_variants, references)
-    body = table(args.out, envs, all_variants, references)
     with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
         f.write("# SDR target laws: final evaluation return\n\n"
                 "Mean ± s.e.m. over seeds at the last evaluation; bold: within one s.e.m. of the best.\n"

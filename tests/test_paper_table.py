@@ -178,8 +178,8 @@ def test_sdr_programs_name_the_papers_target_law_and_others_need_none(tmp_path):
 
     for algo in ("d2ac", "sac_sdr"):
         args, cfg = config(algo)
-        assert "sdr_law=send" in args and (cfg.sdr_law, cfg.sdr_unapplied, cfg.sdr_return) == \
-            ("send", "fallback", "single")
+        assert {"sdr_law=send", "sdr_unapplied=fallback", "sdr_return=single"} <= set(args)
+        assert (cfg.sdr_law, cfg.sdr_unapplied, cfg.sdr_return) == ("send", "fallback", "single")
         assert config(algo, ["--set", "sdr_law=hindsight"])[1].sdr_law == "hindsight"
     for algo in ("sac", "dsac", "sac_aug", "bpql"):
         args, cfg = config(algo)

@@ -214,7 +214,7 @@ def test_config_laws():
         with pytest.raises(ConfigError, match=key):
             cfg.replace(**{key: bad})
     for algo in ("sac", "dsac", "sac_aug", "bpql"):  # no SDR target to change
-        assert cfg.replace(algo=algo, sdr_law="send").algo == algo
+        assert cfg.replace(algo=algo, sdr_law="send").algo == algo  # as their config.yaml files record it
         for key, value in (("sdr_law", "hindsight"), ("sdr_unapplied", "drop")):
             with pytest.raises(ConfigError, match=f"{algo} has no SDR target"):
                 cfg.replace(**{"algo": algo, "sdr_law": "send", key: value})

@@ -53,21 +53,22 @@ def test_a_layout_whose_warm_up_outlasts_a_chunk_is_refused():
 
 
 def _fake_study_run(directory, delays, rng, seeds=4):
-    """A finished run directory with two evaluations per (delay, seed); returns the final returns."""
+    """A finished run directory with two evaluations per (delay, seed); returns them, delay -> [2, seeds]."""
     import json
 
+    import numpy as np
+
     os.makedirs(directory)
-    final = {}
+    returns = {d: rng.normal(1000, 100, (2, seeds)) for d in delays}
     with open(os.path.join(directory, "eval.jsonl"), "w") as f:
-        for step in (1000, 2000):
+        for i, step in enumerate((1000, 2000)):
             for d in delays:
                 for seed in range(seeds):
-                    value = float(rng.normal(1000, 100))
-                    final.setdefault(d, {})[seed] = value
-                    f.write(json.dumps({"seed": seed, "delay": d, "env_steps": step, "return_mean": value}) + "\n")
+                    f.write(json.dumps({"seed": seed, "delay": d, "env_steps": step,
+                                        "return_mean": float(returns[d][i, seed])}) + "\n")
     with open(os.path.join(directory, "summary.json"), "w") as f:
         json.dump({"finished": True, "updates": 100}, f)
-    return {d: list(v.values()) for d, v in final.items()}
+    return {d: np.asarray(v) for d, v in returns.items()}
 
 
 def test_a_reference_given_twice_reads_its_delays_from_each_part(tmp_path):
@@ -82,13 +83,18 @@ def test_a_reference_given_twice_reads_its_delays_from_each_part(tmp_path):
             "--reference", f"walker2d:send/fallback (ref)={tmp_path / 'part2'}"]
     assert sdr_law_study.main(["--out", str(out), "--envs", "walker2d", "--table-only", *refs]) == 0
     text = (out / "RESULTS.md").read_text()
-    row = next(x for x in text.splitlines() if x.startswith("| send/fallback (ref) |"))  # the final table
-    cells = [c.strip().strip("*") for c in row.strip("|").split("|")][1:]
-    for cell, d in zip(cells, sdr_law_study.DELAYS):
-        values = np.array({**first, **second}[d])
-        assert cell == f"{values.mean():.1f} ± {values.std(ddof=1) / 2:.1f}"
+    # The final table, then the last-3 table (here both evaluations of each seed, averaged).
+    final_row, late_row = [x for x in text.splitlines() if x.startswith("| send/fallback (ref) |")][:2]
+    for row, reduce in ((final_row, lambda r: r[-1]), (late_row, lambda r: r.mean(axis=0))):
+        cells = [c.strip().strip("*") for c in row.strip("|").split("|")][1:]
+        for cell, d in zip(cells, sdr_law_study.DELAYS):
+            values = reduce({**first, **second}[d])
+            assert cell == f"{values.mean():.1f} ± {values.std(ddof=1) / 2:.1f}"
     assert "part1" in text and "part2" in text  # the reference line names both
     _fake_study_run(str(tmp_path / "part3"), sdr_law_study.DELAYS[1:2], rng)  # uniform again
+    figure = out / "curves_walker2d.png"
+    drawn = figure.stat().st_mtime_ns
     with pytest.raises(SystemExit, match="more than one"):
         sdr_law_study.main(["--out", str(out), "--envs", "walker2d", "--table-only", *refs,
                             "--reference", f"walker2d:send/fallback (ref)={tmp_path / 'part3'}"])
+    assert figure.stat().st_mtime_ns == drawn  # refused before anything was drawn
