@@ -67,6 +67,8 @@ SDR_UNAPPLIED = ("fallback", "drop")
 # What each k-step target sums: the single reward r_{t+k} with gamma^k (the official code), or
 # the rewards of rows t..t+k with the bootstrap at o_{t+k+1} ("nstep", the delayed env's return).
 SDR_RETURNS = ("single", "nstep")
+# The paper's (and the official code's) SDR target, by key.
+PAPER_SDR = {"sdr_law": "send", "sdr_unapplied": "fallback", "sdr_return": "single"}
 # The critic's and policy's learning rates over a run: fixed (the official code), or falling
 # linearly to 0 at the run's last update ("linear"); the temperature's stays fixed.
 LR_SCHEDULES = ("constant", "linear")
@@ -126,11 +128,10 @@ class LearnerConfig:
             raise ConfigError(f"sdr_return: unknown {self.sdr_return!r}; choose one of {', '.join(SDR_RETURNS)}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ConfigError(f"lr_schedule: unknown {self.lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}")
-        sdr_keys = ("sdr_law", "sdr_unapplied", "sdr_return")
         # Inert for algorithms without SDR: the fields' defaults, and the paper's target that
         # their config.yaml files record (so they still load if the default law changes).
-        inert = {tuple(LearnerConfig.__dataclass_fields__[k].default for k in sdr_keys), ("send", "fallback", "single")}
-        if not ALGORITHMS[self.algo].sdr and tuple(getattr(self, k) for k in sdr_keys) not in inert:
+        inert = {tuple(LearnerConfig.__dataclass_fields__[k].default for k in PAPER_SDR), tuple(PAPER_SDR.values())}
+        if not ALGORITHMS[self.algo].sdr and tuple(getattr(self, k) for k in PAPER_SDR) not in inert:
             with_sdr = ", ".join(name for name, spec in ALGORITHMS.items() if spec.sdr)
             raise ConfigError(f"sdr_law/sdr_unapplied/sdr_return: {self.algo} has no SDR target; "
                               f"they apply to {with_sdr}")

@@ -62,7 +62,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
 from d2ac_jax import delays as delays_lib  # noqa: E402
-from d2ac_jax.config import ALGORITHMS  # noqa: E402
+from d2ac_jax.config import ALGORITHMS, PAPER_SDR  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
 from d2ac_jax.run_log import read_jsonl  # noqa: E402
 
@@ -173,14 +173,14 @@ def _summary(run_dir: str) -> dict | None:
 
 # The paper's SDR target, named in each SDR program's flags so that its runs keep it
 # whatever the configs' default law is (the arguments after -- come later and win).
-PAPER_SDR = ("--set", "sdr_law=send", "--set", "sdr_unapplied=fallback", "--set", "sdr_return=single")
+PAPER_SDR_FLAGS = tuple(a for key, value in PAPER_SDR.items() for a in ("--set", f"{key}={value}"))
 
 
 def start_args(env: str, algo: str, delays, seeds: int, run_dir: str, extra: list[str],
                total_steps: int | None) -> list[str]:
     """``d2ac_jax.train`` arguments that start one program afresh."""
     args = ["--env", env, "--algo", algo, "--delays", ",".join(delays), "--seeds", str(seeds), "--out", run_dir,
-            *(PAPER_SDR if ALGORITHMS[algo].sdr else ()), *extra]
+            *(PAPER_SDR_FLAGS if ALGORITHMS[algo].sdr else ()), *extra]
     return args + (["--total-steps", str(total_steps)] if total_steps else [])
 
 
