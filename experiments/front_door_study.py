@@ -24,6 +24,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
+from d2ac_jax.config import ALGORITHMS  # noqa: E402
 from d2ac_jax.evaluation import mean_and_sem  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
 from d2ac_jax.run_log import read_jsonl  # noqa: E402
@@ -33,13 +34,19 @@ LAST, STEADY = 5, 0.9
 
 
 def label(directory: str) -> str:
-    """``law/unapplied[/return] NxU[ lr linear]`` from the run's ``config.yaml`` (written at its start)."""
+    """``law/unapplied[/return] NxU[ lr linear]`` from the run's ``config.yaml`` (written at its start);
+    an algorithm without an SDR target (or another trainer's, e.g. ``brax_sac``) by its name instead of the law."""
     import yaml
 
     with open(os.path.join(directory, "config.yaml")) as f:
         c = yaml.safe_load(f)
-    law = f"{c.get('sdr_law', 'send')}/{c.get('sdr_unapplied', 'fallback')}"
-    law += "" if c.get("sdr_return", "single") == "single" else f"/{c['sdr_return']}"
+    algo = c.get("algo", "d2ac")
+    if algo in ALGORITHMS and ALGORITHMS[algo].sdr:
+        law = f"{c.get('sdr_law', 'send')}/{c.get('sdr_unapplied', 'fallback')}"
+        law += "" if c.get("sdr_return", "single") == "single" else f"/{c['sdr_return']}"
+        law += "" if algo == "d2ac" else f" {algo}"
+    else:
+        law = algo
     lr = "" if c.get("lr_schedule", "constant") == "constant" else f" lr {c['lr_schedule']}"
     return f"{law} {c['num_envs']}x{c['updates_per_step']}{lr}"
 

@@ -16,7 +16,8 @@
 # wait: returns when no stream runs or SECONDS have passed, prints each stream's last lines,
 # and packs $STUDY without checkpoints into $OUT/study.tgz (unpack study run directories into
 # results/sdr_law/, train ones into results/front_door/). The machine must not go idle between
-# calls: chain them. start and start-train exit 1 when a stream has died within 5 s.
+# calls: chain them. start and start-train exit 1 when a stream has died within 5 s. $FRACTION
+# (e.g. 0.45) sets each stream's part of GPU memory, leaving the rest to a process of your own.
 set -uo pipefail
 STUDY=$(realpath -m "${STUDY:-/tmp/study}")
 CODE=${STUDY}_code
@@ -28,12 +29,14 @@ running() { pgrep -f "(sdr_law_study\.py|d2ac_jax\.train) --out $STUDY(/[^ ]*)?(
 # prepare N: refuse a second set of streams, copy the code, record the device; prints each stream's memory fraction
 prepare() {
   running && { echo "error: a stream already writes to $STUDY" >&2; exit 2; }
+  [[ -z "${FRACTION:-}" || "$FRACTION" =~ ^0?\.[0-9]*[1-9][0-9]*$ ]] \
+    || { echo "error: FRACTION='$FRACTION' is not a number between 0 and 1 (e.g. 0.45)" >&2; exit 2; }
   rm -rf "$CODE" "$STUDY"/stream*.log "$STUDY"/stream*.pid && mkdir -p "$CODE" "$STUDY" && cp -r d2ac_jax experiments configs "$CODE/" \
     || { echo "error: cannot prepare $STUDY and $CODE" >&2; exit 2; }
   { date -u; command -v nvidia-smi > /dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version \
       --format=csv,noheader; PYTHONPATH=$CODE:${PYTHONPATH:-} "$PY" -c \
       "import jax; print('jax', jax.__version__, jax.devices())"; } > "$STUDY/device.txt" 2>&1
-  "$PY" -c "print(round(0.9 / $1, 2))"
+  "$PY" -c "print(${FRACTION:-round(0.9 / $1, 2)})"
 }
 
 # launch I FRACTION ARGS...: one detached stream, its output in $STUDY/streamI.log

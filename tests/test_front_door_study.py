@@ -101,9 +101,9 @@ def _alive(tmp_path, i):
         return False
 
 
-def _study_gpu(tmp_path, *args):
+def _study_gpu(tmp_path, *args, **env_vars):
     env = {**os.environ, "PYTHON": sys.executable, "STUDY": str(tmp_path / "study"), "OUT": str(tmp_path),
-           "JAX_PLATFORMS": "cpu", "PYTHONPATH": ROOT}
+           "JAX_PLATFORMS": "cpu", "PYTHONPATH": ROOT, **env_vars}
     return subprocess.run(["bash", os.path.join(ROOT, "experiments", "study_gpu.sh"), *args], env=env,
                           capture_output=True, text=True, timeout=300)
 
@@ -141,10 +141,16 @@ def test_without_a_target_there_is_no_target_column_and_negative_returns_have_no
 
 def test_a_stream_that_dies_at_once_fails_the_start_and_a_running_one_refuses_another(tmp_path):
     long = TINY.replace("--total-steps 600", "--total-steps 10000000")
-    proc = _study_gpu(tmp_path, "start-train", "long", long, "bad", TINY + " --no-such-flag")
+    for bad in ("1.5", "0", "x; rm -rf /"):
+        refused = _study_gpu(tmp_path, "start-train", "long", long, FRACTION=bad)
+        assert refused.returncode == 2 and "is not a number between 0 and 1" in refused.stderr, refused.stderr
+    proc = _study_gpu(tmp_path, "start-train", "long", long, "bad", TINY + " --no-such-flag", FRACTION=".3")
     try:
         assert proc.returncode == 1 and "stream stream2.log ended at once" in proc.stderr, proc.stdout + proc.stderr
         assert "stream1.log ended" not in proc.stderr and _alive(tmp_path, 1)
+        pid = int((tmp_path / "study" / "stream1.pid").read_text())
+        environ = open(f"/proc/{pid}/environ", "rb").read().split(b"\0")
+        assert b"XLA_PYTHON_CLIENT_MEM_FRACTION=0.3" in environ  # FRACTION's, not 0.9 / 2
         again = _study_gpu(tmp_path, "start-train", "other", TINY)
         assert again.returncode == 2 and "a stream already writes" in again.stderr
         assert not (tmp_path / "study" / "other").exists()
@@ -152,3 +158,14 @@ def test_a_stream_that_dies_at_once_fails_the_start_and_a_running_one_refuses_an
         os.kill(int((tmp_path / "study" / "stream1.pid").read_text()), 15)
     done = _study_gpu(tmp_path, "wait", "60")
     assert "DONE" in done.stdout
+
+
+@pytest.mark.parametrize("algo, expected", [("d2ac", "hindsight/fallback 4096x204"),
+                                            ("sac_sdr", "hindsight/fallback sac_sdr 4096x204"),
+                                            ("sac", "sac 4096x204"), ("brax_sac", "brax_sac 4096x204")])
+def test_rows_name_the_law_only_where_the_algorithm_has_an_sdr_target(tmp_path, algo, expected):
+    """A non-SDR algorithm's config.yaml still records the SDR keys; its row must not show them."""
+    _fake_run(tmp_path / "run", np.full((3, 2), 100.0), law="hindsight")
+    path = tmp_path / "run" / "config.yaml"
+    path.write_text(yaml.safe_dump({**yaml.safe_load(path.read_text()), "algo": algo}))
+    assert front_door_study.label(str(tmp_path / "run")) == expected

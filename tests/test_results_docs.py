@@ -70,6 +70,12 @@ def docs():
         return f.read()
 
 
+@pytest.fixture(scope="module")
+def sdr_docs():
+    with open(os.path.join(ROOT, "docs", "SDR_LAW.md")) as f:
+        return f.read()
+
+
 def test_committed_table_is_what_the_runs_give(generated):
     with open(os.path.join(RESULTS, "RESULTS.md")) as f:
         committed = f.read()
@@ -104,9 +110,9 @@ SDR_LAW_REFERENCES = ("hopper:send/fallback (256 x 13)=results/paper/hopper_d2ac
                       "walker2d:send/fallback (256 x 13)=results/paper/walker2d_d2ac_part2")
 
 
-def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, docs):
+def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, sdr_docs):
     """``sdr_law_study.py --table-only`` on a copy of results/sdr_law writes the committed
-    RESULTS.md, and docs/RESULTS.md's SDR-law section holds its rows."""
+    RESULTS.md, and docs/SDR_LAW.md holds its rows: hopper's tables, then walker2d's."""
     import sdr_law_study
 
     out = tmp_path / "sdr_law"
@@ -121,7 +127,7 @@ def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, docs)
         committed = f.read().splitlines()
     assert [l for l in generated if not l.startswith("Reference")] == \
         [l for l in committed if not l.startswith("Reference")]
-    section = docs.split("## SDR target law", 1)[1]
+    section = sdr_docs.split("## Hopper and walker2d", 1)[1]
     hopper, walker2d = "\n".join(generated).split("### walker2d")
     for header in ("| variant (law/unapplied[/return][/layout][/tag]) |", "| variant |"):
         assert _table_after(section, header) == _table_after(hopper, header)
@@ -146,13 +152,14 @@ def test_cpu_sweep_table_in_usage_is_what_the_runs_give(tmp_path):
         assert _table_after(f.read(), "| policy |") == rows
 
 
-def test_long_run_tables_in_the_docs_are_what_the_runs_give(tmp_path, docs):
+def test_long_run_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_docs):
     """``front_door_study.py`` on a copy of each committed long-run directory writes its
-    committed RESULTS.md, and docs/RESULTS.md holds its rows."""
+    committed RESULTS.md, and docs/SDR_LAW.md holds its rows."""
     import front_door_study
 
     for name, flags in (("pendulum_uniform", ["--target", "none", "--title", "pendulum, uniform delay (CPU)"]),
-                        ("front_door", [])):
+                        ("front_door", []),
+                        ("hopper_dg8", ["--target", "none", "--title", "hopper, double Gaussian delay, 8 seeds"])):
         out = tmp_path / name
         shutil.copytree(os.path.join(ROOT, "results", name), out)
         front_door_study.main(["--out", str(out), *flags])
@@ -160,4 +167,4 @@ def test_long_run_tables_in_the_docs_are_what_the_runs_give(tmp_path, docs):
         with open(os.path.join(ROOT, "results", name, "RESULTS.md")) as f:
             assert f.read() == generated
         rows = _table_after(generated, "| run (law/unapplied layout) |")
-        assert len(rows) >= 2 and all(row in docs for row in rows)
+        assert len(rows) >= 2 and all(row in sdr_docs for row in rows)

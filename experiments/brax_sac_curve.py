@@ -1,0 +1,165 @@
+"""brax's own SAC on MJX hopper, undelayed, at our layout: a reference for the long runs' late fall.
+
+    python experiments/brax_sac_curve.py --out results/late_fall/brax_sac --seeds 4 --time-limit 560
+    python experiments/front_door_study.py --out results/late_fall --target none --title "hopper, no delay"
+    python experiments/brax_sac_curve.py --out /tmp/brax_smoke --quick   # CPU smoke sizes
+
+brax trains one seed per call, so the seeds run one after another. Each evaluation is appended
+to ``OUT/eval.jsonl`` as it comes, one row per seed in the trainer's format (``seed``,
+``env_steps``, ``updates``, ``wall_time``, ``return_mean``), and ``OUT/config.yaml`` names the
+algorithm and layout: ``front_door_study.py`` tables and draws the run beside ours. brax keeps no
+resumable state, so a seed whose rows stop short of its last evaluation (a stopped command) is
+trained again from its start. ``--time-limit S`` starts no seed that the previous one's wall time
+says would not finish within S seconds of the start, and exits 3: run the same command again.
+``OUT/summary.json`` is written when every seed is done. The defaults are brax SAC as it ships
+(2 x 256 ReLU, normalised observations) with the issue's rate 3e-4 and our data budget: 4096 envs
+x 204 updates per vector step, 1e7 env steps, 10 deterministic evaluation episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+sys.path.insert(0, HERE)
+
+from d2ac_jax.run_log import read_jsonl  # noqa: E402
+
+EXIT_UNFINISHED = 3
+QUICK = {"num_envs": 4, "updates_per_step": 1, "total_steps": 1200, "evals": 3, "eval_episodes": 2,
+         "episode_length": 50, "warmup_steps": 100, "buffer_size": 2000, "batch_size": 16, "hidden": [16]}
+
+
+def settings(args) -> dict:
+    """The run's settings (written to ``config.yaml``); ``--quick`` replaces the sizes."""
+    s = {"env": args.env, "algo": "brax_sac", "obs_delay": "none", "action_delay": "none", "backend": "mjx",
+         "num_envs": args.num_envs, "updates_per_step": args.updates_per_step, "total_steps": args.total_steps,
+         "evals": args.evals, "eval_episodes": 10, "episode_length": 1000, "warmup_steps": 10_000,
+         "buffer_size": 1_000_000, "batch_size": 256, "hidden": [256, 256], "learning_rate": args.lr,
+         "gamma": 0.99, "normalize_observations": not args.no_normalize, "num_seeds": args.seeds}
+    return {**s, **QUICK} if args.quick else s
+
+
+def prefill_steps(s: dict) -> int:
+    """Random env steps before brax's SAC trains: the warm-up rounded up to whole vector steps."""
+    return -(-s["warmup_steps"] // s["num_envs"]) * s["num_envs"]
+
+
+def eval_steps(s: dict) -> list[int]:
+    """The env steps at which brax 0.14.2's SAC calls back with an evaluation (its epoch arithmetic)."""
+    prefill = prefill_steps(s)
+    epochs = max(s["evals"] - 1, 1)
+    per_epoch = -(-(s["total_steps"] - prefill) // (epochs * s["num_envs"]))
+    return [0] + [prefill + (e + 1) * per_epoch * s["num_envs"] for e in range(epochs)]
+
+
+def done_seeds(rows: list[dict], last_step: int) -> set[int]:
+    return {r["seed"] for r in rows if r["env_steps"] == last_step}
+
+
+def train_seed(s: dict, seed: int, log_path: str) -> float:
+    """Trains one seed, appending its evaluations to ``log_path``; returns its wall time in s."""
+    import brax_compat
+    import flax.linen as nn
+    from brax import envs as brax_envs
+    from brax.training.agents.sac import networks as sac_networks
+    from brax.training.agents.sac import train as brax_sac
+
+    brax_compat.install()
+    env = brax_envs.get_environment(s["env"], backend=s["backend"])
+    t0 = time.perf_counter()
+    prefill = prefill_steps(s)
+
+    def progress(step, metrics):  # brax's step 0 is before its prefill; the others count it
+        row = {"seed": seed, "env_steps": int(step),
+               "updates": max(int(step) - prefill, 0) // s["num_envs"] * s["updates_per_step"],
+               "wall_time": round(time.perf_counter() - t0, 3),
+               "return_mean": float(metrics["eval/episode_reward"])}
+        with open(log_path, "a") as f:
+            f.write(json.dumps(row) + "\n")
+        print(f"seed {seed}: env step {row['env_steps']:,}: eval return {row['return_mean']:.1f} "
+              f"({row['wall_time']:.0f} s)", flush=True)
+
+    brax_sac.train(environment=env, num_timesteps=s["total_steps"], episode_length=s["episode_length"],
+                   num_envs=s["num_envs"], num_eval_envs=s["eval_episodes"], batch_size=s["batch_size"],
+                   grad_updates_per_step=s["updates_per_step"], min_replay_size=s["warmup_steps"],
+                   max_replay_size=s["buffer_size"], num_evals=s["evals"], learning_rate=s["learning_rate"],
+                   discounting=s["gamma"], normalize_observations=s["normalize_observations"],
+                   deterministic_eval=True, seed=seed, progress_fn=progress,
+                   network_factory=functools.partial(sac_networks.make_sac_networks,
+                                                     hidden_layer_sizes=tuple(s["hidden"]), activation=nn.relu))
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", required=True)
+    p.add_argument("--env", default="hopper")
+    p.add_argument("--seeds", type=int, default=4)
+    p.add_argument("--num-envs", type=int, default=4096)
+    p.add_argument("--updates-per-step", type=int, default=204)
+    p.add_argument("--total-steps", type=int, default=10_000_000, help="env steps per seed, warm-up included")
+    p.add_argument("--evals", type=int, default=21, help="evaluations per seed, the untrained one included")
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--no-normalize", action="store_true", help="raw observations (brax's default normalises here)")
+    p.add_argument("--time-limit", type=float, help="seconds: start no seed that would end after them")
+    p.add_argument("--quick", action="store_true", help="CPU smoke sizes")
+    args = p.parse_args(argv)
+    if args.seeds < 1 or args.num_envs < 1 or args.updates_per_step < 1 or args.evals < 2:
+        raise SystemExit("error: --seeds, --num-envs and --updates-per-step must be >= 1 and --evals >= 2")
+    s = settings(args)
+    if s["total_steps"] <= s["warmup_steps"] + s["num_envs"]:
+        raise SystemExit(f"error: --total-steps {s['total_steps']} leaves nothing to train after the "
+                         f"{s['warmup_steps']} warm-up steps")
+    import yaml
+
+    os.makedirs(args.out, exist_ok=True)
+    config_path, log_path = os.path.join(args.out, "config.yaml"), os.path.join(args.out, "eval.jsonl")
+    if os.path.exists(config_path):
+        with open(config_path) as f:
+            old = yaml.safe_load(f)
+        if old != s:
+            changed = sorted(k for k in set(old) | set(s) if old.get(k) != s.get(k))
+            raise SystemExit(f"error: {args.out} holds a run with other settings ({', '.join(changed)}); "
+                             f"use another --out")
+    else:
+        with open(config_path, "w") as f:
+            yaml.safe_dump(s, f, sort_keys=False)
+    last_step = eval_steps(s)[-1]
+    start, wall = time.perf_counter(), {}
+    for seed in range(s["num_seeds"]):
+        rows = read_jsonl(log_path)
+        if seed in done_seeds(rows, last_step):
+            continue
+        # a stopped seed's partial rows go: its rerun writes them again from the start
+        with open(log_path, "w") as f:
+            f.writelines(json.dumps(r) + "\n" for r in rows if r["seed"] != seed)
+        longest = max(wall.values(), default=0.0)
+        if args.time_limit is not None and time.perf_counter() - start + longest > args.time_limit:
+            print(f"unfinished: seeds {sorted(done_seeds(read_jsonl(log_path), last_step))} done; "
+                  f"run the same command again", flush=True)
+            return EXIT_UNFINISHED
+        wall[seed] = train_seed(s, seed, log_path)
+    rows = read_jsonl(log_path)
+    finals = {r["seed"]: r["return_mean"] for r in rows if r["env_steps"] == last_step}
+    if sorted(finals) != list(range(s["num_seeds"])):
+        raise SystemExit(f"error: brax called back at other env steps than {last_step:,}; seeds with a final "
+                         f"evaluation: {sorted(finals)}")
+    total_wall = sum(max(r["wall_time"] for r in rows if r["seed"] == k) for k in finals)
+    summary = {"finished": True, "env_steps": last_step, "updates": max(r["updates"] for r in rows),
+               "wall_time_s": round(total_wall, 1),
+               "eval_return_per_seed": [finals[k] for k in sorted(finals)], "config": s}
+    with open(os.path.join(args.out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2)
+    print(f"done: {s['num_seeds']} seeds, final eval return {[round(v, 1) for v in summary['eval_return_per_seed']]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
