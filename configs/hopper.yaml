@@ -5,7 +5,7 @@
 # it in minutes: a vector step costs about the same at 2560 and 4096 envs
 # (docs/BENCHMARKS.md, paper-scale run). But each env then advances one step per
 # 204 updates, and the curves rise later per update than at 256 x 13
-# (docs/RESULTS.md, "SDR target law"). On a CPU,
+# (docs/SDR_LAW.md, "Hopper and walker2d"). On a CPU,
 # lower num_envs/updates_per_step together (e.g. --num-envs 20 --set updates_per_step=1),
 # and log_every with them (e.g. --set log_every=4000): it is the chunk the total rounds up to.
 env: hopper

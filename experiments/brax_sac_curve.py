@@ -4,16 +4,20 @@
     python experiments/front_door_study.py --out results/late_fall --target none --title "hopper, no delay"
     python experiments/brax_sac_curve.py --out /tmp/brax_smoke --quick   # CPU smoke sizes
 
-brax trains one seed per call, so the seeds run one after another. Each evaluation is appended
-to ``OUT/eval.jsonl`` as it comes, one row per seed in the trainer's format (``seed``,
-``env_steps``, ``updates``, ``wall_time``, ``return_mean``), and ``OUT/config.yaml`` names the
-algorithm and layout: ``front_door_study.py`` tables and draws the run beside ours. brax keeps no
-resumable state, so a seed whose rows stop short of its last evaluation (a stopped command) is
-trained again from its start. ``--time-limit S`` starts no seed that the previous one's wall time
-says would not finish within S seconds of the start, and exits 3: run the same command again.
-``OUT/summary.json`` is written when every seed is done. The defaults are brax SAC as it ships
-(2 x 256 ReLU, normalised observations) with the issue's rate 3e-4 and our data budget: 4096 envs
-x 204 updates per vector step, 1e7 env steps, 10 deterministic evaluation episodes.
+brax trains one seed per call, so the seeds run one after another, each compiling afresh. Each
+evaluation is appended to ``OUT/eval.jsonl`` as it comes, one row per seed in the trainer's format
+(``seed``, ``env_steps``, ``updates``, ``wall_time``, ``return_mean``), and ``OUT/config.yaml``
+names the algorithm and layout: ``front_door_study.py`` tables and draws the run beside ours (its
+"training s" is then the sum of the seeds' wall times, compiles included). brax keeps no resumable
+state, so a seed whose rows stop short of its last evaluation (a stopped command) is trained again
+from its start, and a later call with more ``--seeds`` adds seeds. ``--time-limit S`` starts no
+seed that the longest finished one says would not end within S seconds of the start, and exits 3:
+run the same command again. ``OUT/summary.json`` is written when every seed is done.
+
+Defaults: brax's SAC networks (2 x 256 ReLU) with normalised observations (brax's own default is
+raw) and rate 3e-4, at the front door's layout (4096 envs x 204 updates per vector step, 10,000
+warm-up steps) for half its budget, 1e7 env steps (about 5e5 updates); 10 deterministic evaluation
+episodes.
 """
 
 from __future__ import annotations
@@ -63,8 +67,15 @@ def done_seeds(rows: list[dict], last_step: int) -> set[int]:
     return {r["seed"] for r in rows if r["env_steps"] == last_step}
 
 
-def train_seed(s: dict, seed: int, log_path: str) -> float:
-    """Trains one seed, appending its evaluations to ``log_path``; returns its wall time in s."""
+def write_rows(path: str, rows: list[dict]) -> None:
+    """Replaces ``path`` by ``rows`` at once, so a kill mid-write loses no finished seed."""
+    with open(path + ".tmp", "w") as f:
+        f.writelines(json.dumps(r) + "\n" for r in rows)
+    os.replace(path + ".tmp", path)
+
+
+def train_seed(s: dict, seed: int, log_path: str) -> None:
+    """Trains one seed, appending its evaluations to ``log_path`` as brax calls back."""
     import brax_compat
     import flax.linen as nn
     from brax import envs as brax_envs
@@ -94,7 +105,6 @@ def train_seed(s: dict, seed: int, log_path: str) -> float:
                    deterministic_eval=True, seed=seed, progress_fn=progress,
                    network_factory=functools.partial(sac_networks.make_sac_networks,
                                                      hidden_layer_sizes=tuple(s["hidden"]), activation=nn.relu))
-    return time.perf_counter() - t0
 
 
 def main(argv=None) -> int:
@@ -107,9 +117,9 @@ def main(argv=None) -> int:
     p.add_argument("--total-steps", type=int, default=10_000_000, help="env steps per seed, warm-up included")
     p.add_argument("--evals", type=int, default=21, help="evaluations per seed, the untrained one included")
     p.add_argument("--lr", type=float, default=3e-4)
-    p.add_argument("--no-normalize", action="store_true", help="raw observations (brax's default normalises here)")
+    p.add_argument("--no-normalize", action="store_true", help="raw observations (brax's own default)")
     p.add_argument("--time-limit", type=float, help="seconds: start no seed that would end after them")
-    p.add_argument("--quick", action="store_true", help="CPU smoke sizes")
+    p.add_argument("--quick", action="store_true", help="CPU smoke sizes (in place of the layout, budget and --evals)")
     args = p.parse_args(argv)
     if args.seeds < 1 or args.num_envs < 1 or args.updates_per_step < 1 or args.evals < 2:
         raise SystemExit("error: --seeds, --num-envs and --updates-per-step must be >= 1 and --evals >= 2")
@@ -124,36 +134,35 @@ def main(argv=None) -> int:
     if os.path.exists(config_path):
         with open(config_path) as f:
             old = yaml.safe_load(f)
-        if old != s:
-            changed = sorted(k for k in set(old) | set(s) if old.get(k) != s.get(k))
+        changed = sorted(k for k in set(old) | set(s) if k != "num_seeds" and old.get(k) != s.get(k))
+        if changed:
             raise SystemExit(f"error: {args.out} holds a run with other settings ({', '.join(changed)}); "
                              f"use another --out")
-    else:
-        with open(config_path, "w") as f:
-            yaml.safe_dump(s, f, sort_keys=False)
-    last_step = eval_steps(s)[-1]
-    start, wall = time.perf_counter(), {}
+        if s["num_seeds"] < old["num_seeds"]:
+            raise SystemExit(f"error: {args.out} holds {old['num_seeds']} seeds; --seeds may add seeds, not drop them")
+    with open(config_path, "w") as f:
+        yaml.safe_dump(s, f, sort_keys=False)
+    steps, start = eval_steps(s), time.perf_counter()
     for seed in range(s["num_seeds"]):
         rows = read_jsonl(log_path)
-        if seed in done_seeds(rows, last_step):
+        done = done_seeds(rows, steps[-1])
+        if seed in done:
             continue
-        # a stopped seed's partial rows go: its rerun writes them again from the start
-        with open(log_path, "w") as f:
-            f.writelines(json.dumps(r) + "\n" for r in rows if r["seed"] != seed)
-        longest = max(wall.values(), default=0.0)
+        # each seed compiles afresh, so the longest finished one says how long the next takes
+        longest = max((r["wall_time"] for r in rows if r["seed"] in done), default=0.0)
         if args.time_limit is not None and time.perf_counter() - start + longest > args.time_limit:
-            print(f"unfinished: seeds {sorted(done_seeds(read_jsonl(log_path), last_step))} done; "
-                  f"run the same command again", flush=True)
+            print(f"unfinished: seeds {sorted(done)} done; run the same command again", flush=True)
             return EXIT_UNFINISHED
-        wall[seed] = train_seed(s, seed, log_path)
+        write_rows(log_path, [r for r in rows if r["seed"] != seed])  # a stopped seed's partial rows go
+        train_seed(s, seed, log_path)
+        got = [r["env_steps"] for r in read_jsonl(log_path) if r["seed"] == seed]
+        if got != steps:
+            raise SystemExit(f"error: seed {seed}: brax evaluated at env steps {got}, not at {steps} "
+                             f"(brax_sac_curve.eval_steps follows brax 0.14.2)")
     rows = read_jsonl(log_path)
-    finals = {r["seed"]: r["return_mean"] for r in rows if r["env_steps"] == last_step}
-    if sorted(finals) != list(range(s["num_seeds"])):
-        raise SystemExit(f"error: brax called back at other env steps than {last_step:,}; seeds with a final "
-                         f"evaluation: {sorted(finals)}")
-    total_wall = sum(max(r["wall_time"] for r in rows if r["seed"] == k) for k in finals)
-    summary = {"finished": True, "env_steps": last_step, "updates": max(r["updates"] for r in rows),
-               "wall_time_s": round(total_wall, 1),
+    finals = {r["seed"]: r["return_mean"] for r in rows if r["env_steps"] == steps[-1]}
+    summary = {"finished": True, "env_steps": steps[-1], "updates": max(r["updates"] for r in rows),
+               "wall_time_s": round(sum(max(r["wall_time"] for r in rows if r["seed"] == k) for k in finals), 1),
                "eval_return_per_seed": [finals[k] for k in sorted(finals)], "config": s}
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)

@@ -17,7 +17,8 @@
 # and packs $STUDY without checkpoints into $OUT/study.tgz (unpack study run directories into
 # results/sdr_law/, train ones into results/front_door/). The machine must not go idle between
 # calls: chain them. start and start-train exit 1 when a stream has died within 5 s. $FRACTION
-# (e.g. 0.45) sets each stream's part of GPU memory, leaving the rest to a process of your own.
+# (e.g. 0.3) sets each stream's part of GPU memory, leaving the rest to a process of your own (give
+# it XLA_PYTHON_CLIENT_MEM_FRACTION).
 set -uo pipefail
 STUDY=$(realpath -m "${STUDY:-/tmp/study}")
 CODE=${STUDY}_code
@@ -36,7 +37,8 @@ prepare() {
   { date -u; command -v nvidia-smi > /dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version \
       --format=csv,noheader; PYTHONPATH=$CODE:${PYTHONPATH:-} "$PY" -c \
       "import jax; print('jax', jax.__version__, jax.devices())"; } > "$STUDY/device.txt" 2>&1
-  "$PY" -c "print(${FRACTION:-round(0.9 / $1, 2)})"
+  "$PY" -c "import sys; f = ${FRACTION:-round(0.9 / $1, 2)}
+sys.exit(f'error: FRACTION={f} x $1 streams is more than the GPU memory') if f * $1 > 0.95 else print(f)"
 }
 
 # launch I FRACTION ARGS...: one detached stream, its output in $STUDY/streamI.log

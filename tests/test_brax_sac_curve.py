@@ -14,18 +14,18 @@ import brax_sac_curve  # noqa: E402
 from d2ac_jax.run_log import read_jsonl  # noqa: E402
 
 
-def _fake_trainer(calls, fail_at_seed=None):
+def _fake_trainer(calls, fail_at_seed=None, wall=lambda seed: 1.0 + seed, skip_step=False):
     """Stands in for brax: writes each seed's evaluations at ``eval_steps``, the return = seed + step / 1e3."""
 
     def train_seed(s, seed, log_path):
         calls.append(seed)
-        for step in brax_sac_curve.eval_steps(s):
-            if seed == fail_at_seed and step == brax_sac_curve.eval_steps(s)[-1]:
+        steps = brax_sac_curve.eval_steps(s)
+        for step in steps[1:] if skip_step else steps:
+            if seed == fail_at_seed and step == steps[-1]:
                 raise KeyboardInterrupt  # the command stopped mid-seed
             with open(log_path, "a") as f:
-                f.write(json.dumps({"seed": seed, "env_steps": step, "updates": step // 10, "wall_time": 1.0 + seed,
+                f.write(json.dumps({"seed": seed, "env_steps": step, "updates": step // 10, "wall_time": wall(seed),
                                     "return_mean": seed + step / 1e3}) + "\n")
-        return 1.0
 
     return train_seed
 
@@ -65,6 +65,28 @@ def test_time_limit_starts_no_seed_that_would_not_finish(tmp_path, monkeypatch):
     monkeypatch.setattr(brax_sac_curve.time, "perf_counter", lambda: next(clock))
     code = brax_sac_curve.main(["--out", str(tmp_path), "--quick", "--seeds", "3", "--time-limit", "150"])
     assert code == brax_sac_curve.EXIT_UNFINISHED and calls == [0]
+
+
+def test_a_resumed_call_times_the_next_seed_by_the_finished_ones(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(brax_sac_curve, "train_seed", _fake_trainer(calls, wall=lambda seed: 500.0))
+    out = str(tmp_path)
+    assert brax_sac_curve.main(["--out", out, "--quick", "--seeds", "1"]) == 0
+    # seed 0 took 500 s: within 400 s seed 1 would not end, even on a fresh call
+    code = brax_sac_curve.main(["--out", out, "--quick", "--seeds", "2", "--time-limit", "400"])
+    assert code == brax_sac_curve.EXIT_UNFINISHED and calls == [0]
+    assert brax_sac_curve.main(["--out", out, "--quick", "--seeds", "2", "--time-limit", "600"]) == 0
+    assert calls == [0, 1] and len(json.load(open(tmp_path / "summary.json"))["eval_return_per_seed"]) == 2
+    with pytest.raises(SystemExit, match="holds 2 seeds"):
+        brax_sac_curve.main(["--out", out, "--quick", "--seeds", "1"])
+
+
+def test_a_seed_evaluated_elsewhere_stops_the_run_at_that_seed(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(brax_sac_curve, "train_seed", _fake_trainer(calls, skip_step=True))
+    with pytest.raises(SystemExit, match="seed 0: brax evaluated at env steps"):
+        brax_sac_curve.main(["--out", str(tmp_path), "--quick", "--seeds", "3"])
+    assert calls == [0]
 
 
 def test_another_setting_in_the_same_directory_is_refused(tmp_path, monkeypatch):
