@@ -32,13 +32,16 @@ prepare() {
   running && { echo "error: a stream already writes to $STUDY" >&2; exit 2; }
   [[ -z "${FRACTION:-}" || "$FRACTION" =~ ^0?\.[0-9]*[1-9][0-9]*$ ]] \
     || { echo "error: FRACTION='$FRACTION' is not a number between 0 and 1 (e.g. 0.45)" >&2; exit 2; }
+  # refused before anything of an earlier study is removed
+  local fraction
+  fraction=$("$PY" -c "import sys; f = ${FRACTION:-round(0.9 / $1, 2)}
+sys.exit(f'error: FRACTION={f} x $1 streams is more than the GPU memory') if f * $1 > 0.95 else print(f)") || exit 2
   rm -rf "$CODE" "$STUDY"/stream*.log "$STUDY"/stream*.pid && mkdir -p "$CODE" "$STUDY" && cp -r d2ac_jax experiments configs "$CODE/" \
     || { echo "error: cannot prepare $STUDY and $CODE" >&2; exit 2; }
   { date -u; command -v nvidia-smi > /dev/null && nvidia-smi --query-gpu=name,memory.total,driver_version \
       --format=csv,noheader; PYTHONPATH=$CODE:${PYTHONPATH:-} "$PY" -c \
       "import jax; print('jax', jax.__version__, jax.devices())"; } > "$STUDY/device.txt" 2>&1
-  "$PY" -c "import sys; f = ${FRACTION:-round(0.9 / $1, 2)}
-sys.exit(f'error: FRACTION={f} x $1 streams is more than the GPU memory') if f * $1 > 0.95 else print(f)"
+  echo "$fraction"
 }
 
 # launch I FRACTION ARGS...: one detached stream, its output in $STUDY/streamI.log

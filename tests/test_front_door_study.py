@@ -146,6 +146,7 @@ def test_a_stream_that_dies_at_once_fails_the_start_and_a_running_one_refuses_an
         assert refused.returncode == 2 and "is not a number between 0 and 1" in refused.stderr, refused.stderr
     refused = _study_gpu(tmp_path, "start-train", "a", long, "b", long, FRACTION="0.5")
     assert refused.returncode == 2 and "x 2 streams is more than the GPU memory" in refused.stderr, refused.stderr
+    assert not (tmp_path / "study").exists()  # refused before prepare touched anything
     proc = _study_gpu(tmp_path, "start-train", "long", long, "bad", TINY + " --no-such-flag", FRACTION=".3")
     try:
         assert proc.returncode == 1 and "stream stream2.log ended at once" in proc.stderr, proc.stdout + proc.stderr
