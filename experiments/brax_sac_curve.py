@@ -12,7 +12,9 @@ names the algorithm and layout: ``front_door_study.py`` tables and draws the run
 state, so a seed whose rows stop short of its last evaluation (a stopped command) is trained again
 from its start, and a later call with more ``--seeds`` adds seeds. ``--time-limit S`` starts no
 seed that the longest finished one says would not end within S seconds of the start, and exits 3:
-run the same command again. ``OUT/summary.json`` is written when every seed is done.
+run the same command again. ``OUT/summary.json`` is written when every seed is done. The seeds
+share one program, so a persistent XLA cache (``--compile-cache``) spares every seed after the first
+most of its compile.
 
 Defaults: brax's SAC networks (2 x 256 ReLU) with normalised observations (brax's own default is
 raw) and rate 3e-4, at the front door's layout (4096 envs x 204 updates per vector step, 10,000
@@ -27,6 +29,7 @@ import functools
 import json
 import os
 import sys
+import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -74,15 +77,19 @@ def write_rows(path: str, rows: list[dict]) -> None:
     os.replace(path + ".tmp", path)
 
 
-def train_seed(s: dict, seed: int, log_path: str) -> None:
-    """Trains one seed, appending its evaluations to ``log_path`` as brax calls back."""
+def train_seed(s: dict, seed: int, log_path: str, compile_cache: str = "") -> None:
+    """Trains one seed, appending its evaluations to ``log_path`` as brax calls back; compiles go
+    through the persistent XLA cache in ``compile_cache`` when one is named."""
     import brax_compat
+    import jax
     import flax.linen as nn
     from brax import envs as brax_envs
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as brax_sac
 
     brax_compat.install()
+    if compile_cache:
+        jax.config.update("jax_compilation_cache_dir", compile_cache)
     env = brax_envs.get_environment(s["env"], backend=s["backend"])
     t0 = time.perf_counter()
     prefill = prefill_steps(s)
@@ -119,6 +126,8 @@ def main(argv=None) -> int:
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--no-normalize", action="store_true", help="raw observations (brax's own default)")
     p.add_argument("--time-limit", type=float, help="seconds: start no seed that would end after them")
+    p.add_argument("--compile-cache", default=os.path.join(tempfile.gettempdir(), "brax_sac_curve_xla"),
+                   help="persistent XLA cache directory ('' for none): later seeds and calls skip most compiles")
     p.add_argument("--quick", action="store_true", help="CPU smoke sizes (in place of the layout, budget and --evals)")
     args = p.parse_args(argv)
     if args.seeds < 1 or args.num_envs < 1 or args.updates_per_step < 1 or args.evals < 2:
@@ -154,7 +163,7 @@ def main(argv=None) -> int:
             print(f"unfinished: seeds {sorted(done)} done; run the same command again", flush=True)
             return EXIT_UNFINISHED
         write_rows(log_path, [r for r in rows if r["seed"] != seed])  # a stopped seed's partial rows go
-        train_seed(s, seed, log_path)
+        train_seed(s, seed, log_path, args.compile_cache)
         got = [r["env_steps"] for r in read_jsonl(log_path) if r["seed"] == seed]
         if got != steps:
             raise SystemExit(f"error: seed {seed}: brax evaluated at env steps {got}, not at {steps} "

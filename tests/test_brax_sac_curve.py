@@ -17,7 +17,7 @@ from d2ac_jax.run_log import read_jsonl  # noqa: E402
 def _fake_trainer(calls, fail_at_seed=None, wall=lambda seed: 1.0 + seed, skip_step=False):
     """Stands in for brax: writes each seed's evaluations at ``eval_steps``, the return = seed + step / 1e3."""
 
-    def train_seed(s, seed, log_path):
+    def train_seed(s, seed, log_path, compile_cache):
         calls.append(seed)
         steps = brax_sac_curve.eval_steps(s)
         for step in steps[1:] if skip_step else steps:
@@ -100,7 +100,9 @@ def test_another_setting_in_the_same_directory_is_refused(tmp_path, monkeypatch)
 @pytest.mark.slow
 def test_brax_calls_back_where_eval_steps_says(tmp_path):
     """A real brax run at smoke sizes (about a minute on 2 CPU cores)."""
-    assert brax_sac_curve.main(["--out", str(tmp_path), "--quick", "--seeds", "1"]) == 0
+    cache = tmp_path / "xla"
+    assert brax_sac_curve.main(["--out", str(tmp_path), "--quick", "--seeds", "1", "--compile-cache", str(cache)]) == 0
+    assert any(cache.iterdir())  # the compiles a later seed can reuse
     rows = read_jsonl(str(tmp_path / "eval.jsonl"))
     assert [r["env_steps"] for r in rows] == brax_sac_curve.eval_steps(brax_sac_curve.QUICK)
     assert rows[-1]["updates"] == (rows[-1]["env_steps"] - 100) // 4  # 4 envs, 1 update per vector step
