@@ -1,0 +1,21 @@
+env: hopper
+algo: brax_sac
+obs_delay: none
+action_delay: none
+backend: mjx
+num_envs: 4096
+updates_per_step: 204
+total_steps: 10000000
+evals: 21
+eval_episodes: 10
+episode_length: 1000
+warmup_steps: 10000
+buffer_size: 1000000
+batch_size: 256
+hidden:
+- 256
+- 256
+learning_rate: 0.0003
+gamma: 0.99
+normalize_observations: true
+num_seeds: 4
