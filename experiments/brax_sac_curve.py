@@ -4,6 +4,11 @@
     python experiments/front_door_study.py --out results/late_fall --target none --title "hopper, no delay"
     python experiments/brax_sac_curve.py --out /tmp/brax_smoke --quick   # CPU smoke sizes
 
+On the device, train into ``$OUT`` so that a cut command still brings its evaluations back (a seed
+is about 400 s on an H100, 330 s from a warm cache):
+``cp -r results/late_fall/brax_sac $OUT/ && python3 experiments/brax_sac_curve.py --out
+$OUT/brax_sac --time-limit 520``.
+
 brax trains one seed per call, so the seeds run one after another, each compiling afresh. Each
 evaluation is appended to ``OUT/eval.jsonl`` as it comes, one row per seed in the trainer's format
 (``seed``, ``env_steps``, ``updates``, ``wall_time``, ``return_mean``), and ``OUT/config.yaml``
