@@ -86,8 +86,8 @@ def train_seed(s: dict, seed: int, log_path: str, compile_cache: str = "") -> No
     """Trains one seed, appending its evaluations to ``log_path`` as brax calls back; compiles go
     through the persistent XLA cache in ``compile_cache`` when one is named."""
     import brax_compat
-    import jax
     import flax.linen as nn
+    import jax
     from brax import envs as brax_envs
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as brax_sac
