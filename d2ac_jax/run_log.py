@@ -21,7 +21,7 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["RunLog", "read_jsonl", "last_evaluation"]
+__all__ = ["RunLog", "read_jsonl", "write_jsonl", "last_evaluation"]
 
 STREAMS = ("train", "eval")
 
@@ -48,6 +48,14 @@ def read_jsonl(path: str) -> list[dict]:
                 break
             raise
     return rows
+
+
+def write_jsonl(path: str, rows: list[dict]) -> None:
+    """Replaces ``path`` by ``rows`` at once (a temporary file, then a rename), so a kill mid-write
+    leaves the old rows whole."""
+    with open(path + ".tmp", "w") as f:
+        f.writelines(json.dumps(row) + "\n" for row in rows)
+    os.replace(path + ".tmp", path)
 
 
 def last_evaluation(run_dir: str) -> tuple[int | None, list[dict]]:
@@ -134,9 +142,7 @@ class RunLog:
 
     def _rewrite(self, stream: str, rows: list[dict], jsonl: bool = True) -> None:
         if jsonl:
-            with open(self._path(stream, "jsonl"), "w") as f:
-                for row in rows:
-                    f.write(json.dumps(row) + "\n")
+            write_jsonl(self._path(stream, "jsonl"), rows)
         fields = list(dict.fromkeys(k for row in rows for k in row))
         with open(self._path(stream, "csv"), "w", newline="") as f:
             if fields:

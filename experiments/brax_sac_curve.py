@@ -9,7 +9,7 @@ is about 400 s on an H100, 330 s from a warm cache):
 ``cp -r results/late_fall/brax_sac $OUT/ && python3 experiments/brax_sac_curve.py --out
 $OUT/brax_sac --time-limit 520``.
 
-brax trains one seed per call, so the seeds run one after another, each compiling afresh. Each
+brax trains one seed per call, so the seeds run one after another. Each
 evaluation is appended to ``OUT/eval.jsonl`` as it comes, one row per seed in the trainer's format
 (``seed``, ``env_steps``, ``updates``, ``wall_time``, ``return_mean``), and ``OUT/config.yaml``
 names the algorithm and layout: ``front_door_study.py`` tables and draws the run beside ours (its
@@ -41,7 +41,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 sys.path.insert(0, HERE)
 
-from d2ac_jax.run_log import read_jsonl  # noqa: E402
+from d2ac_jax.run_log import read_jsonl, write_jsonl  # noqa: E402
 
 EXIT_UNFINISHED = 3
 QUICK = {"num_envs": 4, "updates_per_step": 1, "total_steps": 1200, "evals": 3, "eval_episodes": 2,
@@ -73,13 +73,6 @@ def eval_steps(s: dict) -> list[int]:
 
 def done_seeds(rows: list[dict], last_step: int) -> set[int]:
     return {r["seed"] for r in rows if r["env_steps"] == last_step}
-
-
-def write_rows(path: str, rows: list[dict]) -> None:
-    """Replaces ``path`` by ``rows`` at once, so a kill mid-write loses no finished seed."""
-    with open(path + ".tmp", "w") as f:
-        f.writelines(json.dumps(r) + "\n" for r in rows)
-    os.replace(path + ".tmp", path)
 
 
 def train_seed(s: dict, seed: int, log_path: str, compile_cache: str = "") -> None:
@@ -167,7 +160,7 @@ def main(argv=None) -> int:
         if args.time_limit is not None and time.perf_counter() - start + longest > args.time_limit:
             print(f"unfinished: seeds {sorted(done)} done; run the same command again", flush=True)
             return EXIT_UNFINISHED
-        write_rows(log_path, [r for r in rows if r["seed"] != seed])  # a stopped seed's partial rows go
+        write_jsonl(log_path, [r for r in rows if r["seed"] != seed])  # a stopped seed's partial rows go
         train_seed(s, seed, log_path, args.compile_cache)
         got = [r["env_steps"] for r in read_jsonl(log_path) if r["seed"] == seed]
         if got != steps:

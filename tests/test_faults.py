@@ -20,7 +20,7 @@ import time
 import pytest
 
 from d2ac_jax.checkpoint import Checkpointer
-from d2ac_jax.run_log import read_jsonl
+from d2ac_jax.run_log import read_jsonl, write_jsonl
 from test_cli import (HALF, N, NO_TB, REPO, TINY, _damage_middle, _state_files, assert_one_line_error,  # noqa: F401
                       cache_dir, ckpt_steps, cli, sub_env, summary)
 
@@ -398,6 +398,25 @@ def test_a_jsonl_row_cut_off_by_a_kill_is_left_out_and_other_damage_is_not(tmp_p
     path.write_text('{"env_steps": 1}\n{"env_st\n{"env_steps": 3}\n')
     with pytest.raises(ValueError):
         read_jsonl(str(path))
+
+
+def test_a_rewrite_killed_midway_leaves_the_old_rows_whole(tmp_path, monkeypatch):
+    path = str(tmp_path / "eval.jsonl")
+    write_jsonl(path, [{"env_steps": 1}, {"env_steps": 2}])
+
+    class Killed(Exception):
+        pass
+
+    def killed(*args):
+        raise Killed
+
+    monkeypatch.setattr(os, "replace", killed)  # the kill lands after the rows are written, before the rename
+    with pytest.raises(Killed):
+        write_jsonl(path, [{"env_steps": 1}])
+    monkeypatch.undo()
+    assert read_jsonl(path) == [{"env_steps": 1}, {"env_steps": 2}]
+    write_jsonl(path, [{"env_steps": 3}])
+    assert read_jsonl(path) == [{"env_steps": 3}] and os.listdir(tmp_path) == ["eval.jsonl"]
 
 
 # ---------------------------------------------------------------------------------------------- input files

@@ -154,12 +154,13 @@ def test_cpu_sweep_table_in_usage_is_what_the_runs_give(tmp_path):
 
 def test_long_run_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_docs):
     """``front_door_study.py`` on a copy of each committed long-run directory writes its
-    committed RESULTS.md, and docs/SDR_LAW.md holds its rows."""
+    committed RESULTS.md, and docs/SDR_LAW.md holds the rows of each directory it shows."""
     import front_door_study
 
     for name, flags in (("pendulum_uniform", ["--target", "none", "--title", "pendulum, uniform delay (CPU)"]),
                         ("front_door", []),
-                        ("hopper_dg8", ["--target", "none", "--title", "hopper, double Gaussian delay, 8 seeds"])):
+                        ("hopper_dg8", ["--target", "none", "--title", "hopper, double Gaussian delay, 8 seeds"]),
+                        ("late_fall", ["--target", "none", "--title", "hopper, no delay"])):
         out = tmp_path / name
         shutil.copytree(os.path.join(ROOT, "results", name), out)
         front_door_study.main(["--out", str(out), *flags])
@@ -167,4 +168,5 @@ def test_long_run_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_docs):
         with open(os.path.join(ROOT, "results", name, "RESULTS.md")) as f:
             assert f.read() == generated
         rows = _table_after(generated, "| run (law/unapplied layout) |")
-        assert len(rows) >= 2 and all(row in sdr_docs for row in rows)
+        if f"results/{name}/" in sdr_docs:
+            assert len(rows) >= 2 and all(row in sdr_docs for row in rows)
