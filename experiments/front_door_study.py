@@ -15,16 +15,18 @@ Hopper uniform D2AC; ``--target``) and last-``LAST`` mean >= ``STEADY`` x best (
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
+import textwrap
 
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
-from d2ac_jax.config import ALGORITHMS  # noqa: E402
+from d2ac_jax.config import ALGORITHMS, LearnerConfig, load_yaml  # noqa: E402
 from d2ac_jax.evaluation import mean_and_sem  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
 from d2ac_jax.run_log import read_jsonl  # noqa: E402
@@ -33,22 +35,47 @@ TARGET = 2827.0  # paper, Table 1: D2AC on Hopper under the uniform delay
 LAST, STEADY = 5, 0.9
 
 
+# Learner keys a label names already (or that a row never varies by hand).
+_NAMED = {"algo", "sdr_law", "sdr_unapplied", "sdr_return", "lr_schedule"}
+
+
+def _plain(value):
+    return list(value) if isinstance(value, (list, tuple)) else value
+
+
+def tuned(c: dict) -> str:
+    """``key=value`` for each learner hyperparameter in which the run's config differs from its
+    env's ``configs/<env>.yaml`` (with the trainer's defaults), e.g. ``policy_delay=1``; "" when
+    there is no such file."""
+    path = os.path.join(os.path.dirname(HERE), "configs", f"{c.get('env')}.yaml")
+    if not os.path.exists(path):
+        return ""
+    base = dataclasses.asdict(load_yaml(path))
+    keys = [f.name for f in dataclasses.fields(LearnerConfig) if f.name not in _NAMED]
+    return " ".join(f"{k}={_plain(c[k])}".replace(" ", "") for k in keys
+                    if k in c and _plain(c[k]) != _plain(base[k]))
+
+
 def label(directory: str) -> str:
-    """``law/unapplied[/return] NxU[ lr linear]`` from the run's ``config.yaml`` (written at its start);
-    an algorithm without an SDR target (or another trainer's, e.g. ``brax_sac``) by its name instead of the law."""
+    """``law/unapplied[/return] NxU[ lr linear][ key=value ...]`` from the run's ``config.yaml``
+    (written at its start); an algorithm without an SDR target (or another trainer's, e.g.
+    ``brax_sac``), or a run without delays (where every law gives the same target), by its
+    name instead of the law. ``key=value``: the hyperparameters changed from ``configs/<env>.yaml``."""
     import yaml
 
     with open(os.path.join(directory, "config.yaml")) as f:
         c = yaml.safe_load(f)
     algo = c.get("algo", "d2ac")
-    if algo in ALGORITHMS and ALGORITHMS[algo].sdr:
+    undelayed = c.get("obs_delay") == "none" and c.get("action_delay") == "none"
+    if algo in ALGORITHMS and ALGORITHMS[algo].sdr and not undelayed:
         law = f"{c.get('sdr_law', 'send')}/{c.get('sdr_unapplied', 'fallback')}"
         law += "" if c.get("sdr_return", "single") == "single" else f"/{c['sdr_return']}"
         law += "" if algo == "d2ac" else f" {algo}"
     else:
         law = algo
     lr = "" if c.get("lr_schedule", "constant") == "constant" else f" lr {c['lr_schedule']}"
-    return f"{law} {c['num_envs']}x{c['updates_per_step']}{lr}"
+    changed = tuned(c) if algo in ALGORITHMS else ""
+    return f"{law} {c['num_envs']}x{c['updates_per_step']}{lr}" + (f" {changed}" if changed else "")
 
 
 def last_q(directory: str) -> float | None:
@@ -107,7 +134,7 @@ def figure(stats: list[dict], path: str, target: float | None, title: str) -> No
     fig, ax = plt.subplots(figsize=(6.4, 3.6))
     for s in stats:
         steps, mean, sem = s["curve"]
-        ax.plot(steps, mean, label=s["label"])
+        ax.plot(steps, mean, label="\n".join(textwrap.wrap(s["label"], 48)))  # long labels fit the axes
         ax.fill_between(steps, mean - sem, mean + sem, alpha=0.2)
     if target is not None:
         ax.axhline(target, color="k", ls="--", lw=0.8, label=f"target {target:.0f}")

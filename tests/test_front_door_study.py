@@ -172,3 +172,26 @@ def test_rows_name_the_law_only_where_the_algorithm_has_an_sdr_target(tmp_path, 
     path = tmp_path / "run" / "config.yaml"
     path.write_text(yaml.safe_dump({**yaml.safe_load(path.read_text()), "algo": algo}))
     assert front_door_study.label(str(tmp_path / "run")) == expected
+
+
+def _labelled(tmp_path, **config):
+    (tmp_path / "run").mkdir(parents=True)
+    (tmp_path / "run" / "config.yaml").write_text(yaml.safe_dump(config))
+    return front_door_study.label(str(tmp_path / "run"))
+
+
+def test_rows_name_the_hyperparameters_changed_from_the_env_config(tmp_path):
+    """configs/hopper.yaml has hidden [256, 256, 256], policy_delay 2 and rates 1e-4: a run that
+    changes two of them says so, and one that keeps the file's values carries no tag."""
+    with open(os.path.join(ROOT, "configs", "hopper.yaml")) as f:
+        hopper = {**yaml.safe_load(f), "obs_delay": "uniform", "sdr_law": "hindsight"}
+    assert _labelled(tmp_path / "a", **hopper) == "hindsight/fallback 4096x204"
+    changed = {**hopper, "algo": "sac", "hidden": [256, 256], "policy_delay": 1}
+    assert _labelled(tmp_path / "b", **changed) == "sac 4096x204 hidden=[256,256] policy_delay=1"
+
+
+def test_an_undelayed_run_is_named_by_its_algorithm_not_a_law(tmp_path):
+    """Without delays every law gives the one-step target, so the row does not name one."""
+    config = {"env": "hopper", "algo": "d2ac", "obs_delay": "none", "action_delay": "none",
+              "sdr_law": "hindsight", "num_envs": 4096, "updates_per_step": 204}
+    assert _labelled(tmp_path, **config) == "d2ac 4096x204"
