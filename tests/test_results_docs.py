@@ -2,7 +2,8 @@
 copy of results/paper rewrites results/paper/RESULTS.md as committed, every table that
 docs/RESULTS.md copies from it (final returns, the check, D2AC against the others) holds the
 same rows, and docs/RESULTS.md shows the learning curves as the per-env figures the script
-draws (``curves_<env>.png``, one panel per delay), one for every env that has curves."""
+draws (``curves_<env>.png``, one panel per delay), one for every env that has curves; and every
+Markdown table in the docs has its rule line and full rows."""
 
 import os
 import re
@@ -170,3 +171,26 @@ def test_long_run_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_docs):
         rows = _table_after(generated, "| run (law/unapplied layout) |")
         if f"results/{name}/" in sdr_docs:
             assert len(rows) >= 2 and all(row in sdr_docs for row in rows)
+
+
+def _cells(line: str) -> int:
+    """The cells of a table line, not counting '|' inside inline code."""
+    return re.sub(r"`[^`]*`", "", line).strip().strip("|").count("|") + 1
+
+
+@pytest.mark.parametrize("name", ["README.md", *(f"docs/{n}" for n in sorted(os.listdir(os.path.join(ROOT, "docs")))
+                                                  if n.endswith(".md"))])
+def test_every_table_in_the_docs_has_its_rule_line_and_full_rows(name):
+    """A table whose |---| line is missing renders as text: each block of '|' lines must be a
+    header, a rule with as many cells, then rows with as many."""
+    with open(os.path.join(ROOT, name)) as f:
+        lines = f.read().splitlines()
+    starts = [k for k, line in enumerate(lines) if line.startswith("|") and (k == 0 or not lines[k - 1].startswith("|"))]
+    assert starts, f"{name} has no table"
+    for k in starts:
+        width = _cells(lines[k])
+        assert re.fullmatch(r"\|( *:?-+:? *\|)+", lines[k + 1]), f"{name}:{k + 2} is not a rule line"
+        for j, line in enumerate(lines[k + 1:], k + 2):
+            if not line.startswith("|"):
+                break
+            assert _cells(line) == width, f"{name}:{j} has {_cells(line)} cells, its header {width}"
