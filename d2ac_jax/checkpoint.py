@@ -37,7 +37,8 @@ __all__ = ["CheckpointCorrupt", "CheckpointError", "CheckpointSaveError", "Check
 # 2: the signature hashes key paths (version 1 hashed the treedef's repr, which holds object addresses)
 # 3: the env state keeps each run's history_used (DelayQueues), and BPQL's pmf is one-hot at its d
 # 4: the delay queues stamp each observation with the newest applied action (stamp, inner_stamp, action_lag)
-FORMAT_VERSION = 4
+# 5: the delayed env's info records the inner step (inner_reward, applied_lag, inner_terminal) and in_flight
+FORMAT_VERSION = 5
 CHECKSUM_FILE = "d2ac_checksums.json"
 _ITEMS = ("state", "meta", "riders")
 

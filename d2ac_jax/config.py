@@ -65,18 +65,34 @@ SDR_LAWS = ("send", "arrival", "hindsight")
 # ("fallback", the official code) or left out of the critic loss ("drop", as BPQL's windows).
 SDR_UNAPPLIED = ("fallback", "drop")
 # What each k-step target sums: the single reward r_{t+k} with gamma^k (the official code), or
-# the rewards of rows t..t+k with the bootstrap at o_{t+k+1} ("nstep", the delayed env's return).
-SDR_RETURNS = ("single", "nstep")
-# The paper's (and the official code's) SDR target, by key.
-PAPER_SDR = {"sdr_law": "send", "sdr_unapplied": "fallback", "sdr_return": "single"}
+# the rewards of rows t..t+k with the bootstrap at o_{t+k+1} ("nstep", the delayed env's return),
+# or a_t's own rewards, read from the time-stamped log, with the bootstrap one step later
+# ("credit": no mixture; sdr.credit_target).
+SDR_RETURNS = ("single", "nstep", "credit")
+# What the actor and critic see: the delayed observation alone (the paper), or with the actions
+# sent that it does not reflect yet ("in_flight", zero-padded to the max total delay, and a mask).
+SDR_INPUTS = ("obs", "in_flight")
+# Which state the critic scores a_t in: the delayed one the agent saw (the paper), or ("acted")
+# the state a_t acted in, read in hindsight from the log of arrivals (with the credit return).
+CRITIC_OBS = ("delayed", "acted")
+# The paper's (and the official code's) SDR target and inputs, by key.
+PAPER_SDR = {"sdr_law": "send", "sdr_unapplied": "fallback", "sdr_return": "single", "sdr_input": "obs",
+             "critic_obs": "delayed"}
 # The critic's and policy's learning rates over a run: fixed (the official code), or falling
 # linearly to 0 at the run's last update ("linear"); the temperature's stays fixed.
 LR_SCHEDULES = ("constant", "linear")
 
 
-def history_lengths(spec: AlgorithmSpec, total_delay: delays_lib.DelayDistribution) -> tuple[int, int]:
-    """(actor, critic) numbers of past actions in the inputs of ``spec`` under ``total_delay``."""
+def history_lengths(spec: AlgorithmSpec, total_delay: delays_lib.DelayDistribution,
+                    sdr_input: str = "obs") -> tuple[int, int]:
+    """(actor, critic) numbers of past actions in the inputs of ``spec`` under ``total_delay``.
+
+    An SDR algorithm with ``sdr_input: in_flight`` reads the max total delay's worth (the
+    in-flight ones among them).
+    """
     lengths = {"none": 0, "max": total_delay.max_delay, "mean": int(round(total_delay.mean))}
+    if spec.sdr and sdr_input == "in_flight":
+        return lengths["max"], lengths["max"]
     return lengths[spec.actor_history], lengths[spec.critic_history]
 
 
@@ -108,6 +124,8 @@ class LearnerConfig:
     sdr_law: str = "send"
     sdr_unapplied: str = "fallback"
     sdr_return: str = "single"
+    sdr_input: str = "obs"
+    critic_obs: str = "delayed"
     lr_schedule: str = "constant"
 
     def _validate_learner(self):
@@ -126,6 +144,13 @@ class LearnerConfig:
                               f"choose one of {', '.join(SDR_UNAPPLIED)}")
         if self.sdr_return not in SDR_RETURNS:
             raise ConfigError(f"sdr_return: unknown {self.sdr_return!r}; choose one of {', '.join(SDR_RETURNS)}")
+        if self.sdr_input not in SDR_INPUTS:
+            raise ConfigError(f"sdr_input: unknown {self.sdr_input!r}; choose one of {', '.join(SDR_INPUTS)}")
+        if self.critic_obs not in CRITIC_OBS:
+            raise ConfigError(f"critic_obs: unknown {self.critic_obs!r}; choose one of {', '.join(CRITIC_OBS)}")
+        if self.critic_obs == "acted" and self.sdr_return != "credit":
+            raise ConfigError(f"critic_obs: acted scores a_t in the state it acted in, whose target is the "
+                              f"credit return; set sdr_return: credit (got {self.sdr_return})")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ConfigError(f"lr_schedule: unknown {self.lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}")
         # Inert for algorithms without SDR: the fields' defaults, and the paper's target that
@@ -133,7 +158,7 @@ class LearnerConfig:
         inert = {tuple(LearnerConfig.__dataclass_fields__[k].default for k in PAPER_SDR), tuple(PAPER_SDR.values())}
         if not ALGORITHMS[self.algo].sdr and tuple(getattr(self, k) for k in PAPER_SDR) not in inert:
             with_sdr = ", ".join(name for name, spec in ALGORITHMS.items() if spec.sdr)
-            raise ConfigError(f"sdr_law/sdr_unapplied/sdr_return: {self.algo} has no SDR target; "
+            raise ConfigError(f"{'/'.join(PAPER_SDR)}: {self.algo} has no SDR target; "
                               f"they apply to {with_sdr}")
         _positive(self, "critic_lr", "policy_lr", "alpha_lr", "policy_delay", "td_bound", "target_noise_clip")
         _non_negative(self, "loss_stabiliser")
@@ -180,8 +205,24 @@ class AgentConfig(LearnerConfig):
 
     @property
     def reads_action_lag(self) -> bool:
-        """Whether the critic target reads each row's ``action_lag`` (SDR ``hindsight``): the buffer keeps it."""
-        return self.spec.sdr and self.sdr_law == "hindsight"
+        """Whether the learner reads each row's ``action_lag`` (SDR ``hindsight``, and ``in_flight``
+        inputs for the next observation): the buffer keeps it."""
+        return self.spec.sdr and (self.sdr_law == "hindsight" or self.in_flight_input)
+
+    @property
+    def in_flight_input(self) -> bool:
+        """Whether the networks see the in-flight actions (``sdr_input: in_flight``): the buffer keeps each row's count."""
+        return self.spec.sdr and self.sdr_input == "in_flight"
+
+    @property
+    def true_critic(self) -> bool:
+        """Whether the critic scores actions in the true states (``critic_obs: true``): the buffer keeps them."""
+        return self.spec.sdr and self.critic_obs == "acted"
+
+    @property
+    def credits_rewards(self) -> bool:
+        """Whether the target reads each row's inner step (``sdr_return: credit``): the buffer keeps it."""
+        return self.spec.sdr and self.sdr_return == "credit"
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -339,7 +380,7 @@ class TrainConfig(LearnerConfig):
     @property
     def history_size(self) -> int:
         """Past actions the env reports and the buffer keeps for this algorithm (0 if none used)."""
-        actor, critic = history_lengths(ALGORITHMS[self.algo], self.total_delay)
+        actor, critic = history_lengths(ALGORITHMS[self.algo], self.total_delay, self.sdr_input)
         return self.total_delay.max_delay if max(actor, critic) > 0 else 0
 
     @property
@@ -362,7 +403,7 @@ class TrainConfig(LearnerConfig):
         return max(1, self.total_iterations_for(window) * self.updates_per_step)
 
     def agent(self, obs_size: int, action_size: int) -> AgentConfig:
-        actor, critic = history_lengths(ALGORITHMS[self.algo], self.total_delay)
+        actor, critic = history_lengths(ALGORITHMS[self.algo], self.total_delay, self.sdr_input)
         return AgentConfig(obs_size=obs_size, action_size=action_size, history_size=self.history_size,
                            actor_history=actor, critic_history=critic,
                            schedule_updates=self.schedule_updates_for(self.window),

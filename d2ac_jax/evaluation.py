@@ -86,7 +86,7 @@ class Evaluator:
     """The pieces of one run's evaluation; all pure, jittable, vmappable over runs."""
 
     env: Any  # DelayedEnv (unbatched; the pieces vmap it over episodes)
-    act: Callable  # act_deterministic(params, obs [E, obs], history=[E, M, act]) -> [E, act]
+    act: Callable  # act_deterministic(params, obs [E, obs], history=[E, M, act], in_flight=[E]) -> [E, act]
     episodes: int
     horizon: int  # agent steps after which no episode can still run
     delayed: bool
@@ -118,7 +118,8 @@ class Evaluator:
 
     def action(self, ev: EvalEpisodes) -> jax.Array:
         """[*slots, E, act_dim] the deterministic policy's actions for the episodes' current observations."""
-        return _per_slot(lambda e: self.act(e.params, e.env.obs, history=e.env.info["action_history"]), ev)(ev)
+        return _per_slot(lambda e: self.act(e.params, e.env.obs, history=e.env.info["action_history"],
+                                                   in_flight=e.env.info["in_flight"]), ev)(ev)
 
     def record(self, ev: EvalEpisodes, stepped) -> EvalEpisodes:
         """``ev`` after one agent step that produced the env states ``stepped`` (leaves ``[*slots, E, ...]``)."""

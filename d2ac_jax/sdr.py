@@ -32,6 +32,11 @@ intermediate steps, every ``y_k`` estimates the same value, so the law trades
 bias for variance rather than setting the fixed point. Under ``nstep`` the mass past an episode
 end moves onto the end row, whose target is then the episode's exact tail
 (:func:`truncated_weights`), instead of being renormalised away.
+
+``credit`` (:func:`credit_target`) mixes nothing: from each row's record of
+the inner step (the reward earned, which action it applied) it sums the
+rewards a_t itself earned and bootstraps one agent step later, so every
+reward enters exactly one action's target, that of the action that earned it.
 Everything here is for ONE window; vmap over the batch.
 """
 
@@ -41,7 +46,7 @@ import jax
 import jax.numpy as jnp
 
 __all__ = ["episode_mask", "mixture_weights", "truncated_weights", "sdr_weights", "hindsight_mass",
-           "step_targets", "nstep_targets", "sdr_target"]
+           "step_targets", "nstep_targets", "sdr_target", "credit_terms", "credit_target"]
 
 
 def episode_mask(episode_ends: jax.Array, dtype=jnp.float32) -> jax.Array:
@@ -125,3 +130,47 @@ def sdr_target(rewards: jax.Array, terminals: jax.Array, episode_ends: jax.Array
     """The SDR target (a scalar) of one window; every input has shape ``[K+1]``."""
     w = sdr_weights(episode_ends, pmf)
     return jnp.sum(w * step_targets(rewards, terminals, next_values, gamma))
+
+
+def credit_terms(inner_rewards: jax.Array, applied_lag: jax.Array, inner_terminal: jax.Array,
+                 terminals: jax.Array, episode_ends: jax.Array, gamma: float | jax.Array
+                 ) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """``(own [], cut [], applied [])`` of a_t's window for :func:`credit_target`; inputs ``[K+1]``.
+
+    Row ``k`` records the inner env's step during agent step ``t + k``: its
+    reward, ``applied_lag[k]`` (``t + k`` minus the sent index of the action
+    it applied, -1 once ended) and whether it terminated there; ``terminals``
+    and ``episode_ends`` are the agent's flags of the rows' next observations.
+    a_t earned row k's reward iff ``applied_lag[k] == k``; rows past the
+    window's first episode end belong to the next episode.
+
+    ``own = sum_k gamma^k r_k`` over those rows (rewards discounted by when
+    they were earned). ``cut`` is 1 when nothing follows to bootstrap from:
+    the inner env terminated while a_t or an older action was applied (no
+    later action acts), or row 0's next observation is the terminal one.
+    ``applied`` is 1 if a_t acted at all (0: superseded by a newer action,
+    or sent after the inner env ended).
+    """
+    dtype = inner_rewards.dtype
+    k = jnp.arange(inner_rewards.shape[0])
+    valid = episode_mask(episode_ends, dtype) > 0
+    earned = valid & (applied_lag == k)
+    own = jnp.sum(jnp.where(earned, jnp.asarray(gamma, dtype) ** k.astype(dtype) * inner_rewards, 0.0))
+    cut = jnp.any(valid & (inner_terminal > 0) & (applied_lag >= k)) | (terminals[0] > 0)
+    return own, cut.astype(dtype), jnp.any(earned).astype(dtype)
+
+
+def credit_target(inner_rewards: jax.Array, applied_lag: jax.Array, inner_terminal: jax.Array,
+                  terminals: jax.Array, episode_ends: jax.Array, next_value: jax.Array,
+                  gamma: float | jax.Array) -> jax.Array:
+    """``own + gamma (1 - cut) v`` (a scalar): a_t's own rewards and the value one agent step later.
+
+    ``next_value`` (``[]``) is the soft value of row 0's next observation.
+    Under observation delays alone a_t acts at its own step, so this is
+    ``r_t + gamma (1 - terminal_t) v``, the one-step target with the reward
+    that the delayed stream brings later moved back to the action that
+    earned it: on a constant reward of 1 the fixed point is ``1 / (1 -
+    gamma)`` under every delay law. Inputs as in :func:`credit_terms`.
+    """
+    own, cut, _ = credit_terms(inner_rewards, applied_lag, inner_terminal, terminals, episode_ends, gamma)
+    return own + gamma * (1.0 - cut) * next_value

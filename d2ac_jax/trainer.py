@@ -84,14 +84,24 @@ class Trainer:
         pytree_node=False)
 
 
+CREDIT_FIELDS = ("inner_reward", "applied_lag", "inner_terminal")
+
+
 def transition_row(env_state: AutoResetState, action: jax.Array, next_state: AutoResetState,
-                   history: bool = False, action_lag: bool = False) -> dict:
+                   history: bool = False, action_lag: bool = False, in_flight: bool = False,
+                   credit: bool = False, true_state: bool = False) -> dict:
     """What the buffer stores for one vector step; ``next_obs`` is pre-reset.
 
     With ``history`` the row also keeps the last M actions sent before
     ``action`` (the next history is that shifted by ``action``); with
     ``action_lag`` the env's ``info['action_lag']`` of ``next_obs`` (int32,
-    for the SDR ``hindsight`` target).
+    for the SDR ``hindsight`` target, and the in-flight count of ``next_obs``);
+    with ``in_flight`` the in-flight count of ``obs`` (int32); with
+    ``credit`` what the step did to the inner env (``CREDIT_FIELDS``, for the
+    ``credit`` target); with ``true_state`` the inner env's own observation and
+    in-flight count before and after the step (``true_obs``, ``true_in_flight``,
+    ``next_true_obs``, ``next_true_in_flight``: what a critic with
+    ``critic_obs: true`` scores).
     """
     row = {
         "obs": env_state.obs,
@@ -105,6 +115,13 @@ def transition_row(env_state: AutoResetState, action: jax.Array, next_state: Aut
         row["history"] = env_state.info["action_history"]
     if action_lag:
         row["action_lag"] = next_state.info["action_lag"]
+    if in_flight:
+        row["in_flight"] = env_state.info["in_flight"]
+    if credit:
+        row.update({k: next_state.info[k] for k in CREDIT_FIELDS})
+    if true_state:
+        row.update({k: env_state.info[k] for k in ("true_obs", "true_in_flight")})
+        row.update({k: next_state.info[k] for k in ("next_true_obs", "next_true_in_flight")})
     return row
 
 
@@ -228,7 +245,10 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         schedule_updates=config.schedule_updates_for(window))
     agent = make_agent(agent_config)
     augmented = agent_config.history_size > 0
-    stamped = agent_config.reads_action_lag
+    # What the learner reads beyond the transition itself (transition_row's switches).
+    row_extras = {"history": augmented, "action_lag": agent_config.reads_action_lag,
+                  "in_flight": agent_config.in_flight_input, "credit": agent_config.credits_rewards,
+                  "true_state": agent_config.true_critic}
     if augmented and agent_config.history_size != env.env.history_length:
         raise ValueError(f"the env keeps {env.env.history_length} past actions, the agent needs "
                          f"{agent_config.history_size}")
@@ -267,7 +287,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
                                                   merge_slots(evaluator.action(riders), slots))
                 riders = evaluator.record(riders, split_slots(stepped, slots))
         with jax.named_scope("buffer_insert"):
-            buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env, augmented, stamped))
+            buf = buffer_lib.add(state.buffer, transition_row(state.env, action, next_env, **row_extras))
         ret = state.episode_return + next_env.reward
         length = state.episode_length + 1
         done = next_env.done > 0
@@ -283,7 +303,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         agent_key, env_key, warm_key, key = jax.random.split(key, 4)
         env_state = env.reset(env_key, delay_table.obs_pmf[delay_index], delay_table.action_pmf[delay_index],
                               delay_table.history_used[delay_index])
-        example = transition_row(env_state, jnp.zeros((n, env.action_size)), env_state, augmented, stamped)
+        example = transition_row(env_state, jnp.zeros((n, env.action_size)), env_state, **row_extras)
         state = TrainState(
             agent=agent.init(agent_key, delay_table.target_pmf[delay_index], delay_table.history_used[delay_index]),
             env=env_state,
@@ -310,7 +330,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         state, riders = carry
         key, act_key, update_key = jax.random.split(state.key, 3)
         action = agent.act(state.agent.policy_params, state.env.obs, act_key,
-                           history=state.env.info["action_history"])
+                           history=state.env.info["action_history"], in_flight=state.env.info["in_flight"])
         state, episodes, riders = env_step(state.replace(key=key), action, riders)
 
         agent_state, metrics = update_many(

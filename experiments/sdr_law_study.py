@@ -109,9 +109,10 @@ def train(out: str, env: str, variant: str, flags: list[str], seeds: int, suffix
     return subprocess.call([sys.executable, "-m", "d2ac_jax.train", *cmd])
 
 
-def final_returns(directory: str, last: int = 1) -> dict[str, list[float]]:
-    """delay -> each seed's return averaged over its ``last`` evaluations (1: the final one)."""
-    rows = read_jsonl(os.path.join(directory, "eval.jsonl"))
+def final_returns(directory: str, last: int = 1, upto: int | None = None) -> dict[str, list[float]]:
+    """delay -> each seed's return averaged over its ``last`` evaluations (1: the final one) after at
+    most ``upto`` updates (None: all)."""
+    rows = [r for r in read_jsonl(os.path.join(directory, "eval.jsonl")) if upto is None or r["updates"] <= upto]
     steps = sorted({r["env_steps"] for r in rows})[-last:]
     per: dict[tuple[str, int], list[float]] = {}
     for r in rows:
@@ -139,19 +140,21 @@ def run_dirs(out: str, env: str, variants: list[str], references: dict[str, list
     return {v: d for v, d in dirs.items() if all(os.path.exists(os.path.join(x, "eval.jsonl")) for x in d)}
 
 
-def returns_of(directories: list[str], last: int = 1) -> dict[str, list[float]]:
+def returns_of(directories: list[str], last: int = 1, upto: int | None = None) -> dict[str, list[float]]:
     """:func:`final_returns` of each directory, merged by delay (each delay from one directory)."""
     merged: dict[str, list[float]] = {}
     for directory in directories:
-        for delay, values in final_returns(directory, last).items():
+        for delay, values in final_returns(directory, last, upto).items():
             if delay in merged:
                 raise SystemExit(f"error: delay {delay} is in more than one of {', '.join(directories)}")
             merged[delay] = values
     return merged
 
 
-def stats_table(header: str, dirs: dict[str, list[str]], stats: dict) -> list[str]:
-    """One markdown table: a row per variant, ``mean ± sem`` per delay, bold within one s.e.m. of the best."""
+def stats_table(header: str, dirs: dict[str, list[str]], stats: dict, upto: int | None = None) -> list[str]:
+    """One markdown table: a row per variant, ``mean ± sem`` per delay, bold within one s.e.m. of the best.
+
+    A row is unfinished when a run of it stopped before its end (or before ``upto`` updates)."""
     have = list(dirs)
     lines = [f"| {header} | " + " | ".join(DELAYS) + " |", "|---|" + "---|" * len(DELAYS)]
     for v in have:
@@ -164,26 +167,27 @@ def stats_table(header: str, dirs: dict[str, list[str]], stats: dict) -> list[st
             best_sem = next(stats[u][d][1] for u in have if d in stats[u] and stats[u][d][0] == best)
             m, s = stats[v][d]
             row.append(cell(m, s, m >= best - best_sem))
-        done = all(finished(x) for x in dirs[v])
-        if not done:
-            steps = min(json.load(open(os.path.join(x, "summary.json"))).get("updates", 0) for x in dirs[v])
+        steps = min(json.load(open(os.path.join(x, "summary.json"))).get("updates", 0) for x in dirs[v])
+        done = all(finished(x) for x in dirs[v]) or (upto is not None and steps >= upto)
         lines.append(f"| {v}{'' if done else f' (unfinished, {steps} updates)'} | "
                      + " | ".join(row) + " |")
     return lines
 
 
-def table(out: str, envs: list[str], variants: list[str], references: dict[str, list[str]]) -> str:
+def table(out: str, envs: list[str], variants: list[str], references: dict[str, list[str]],
+          upto: int | None = None) -> str:
     lines = []
     for env in envs:
         dirs = run_dirs(out, env, variants, references)
         have = list(dirs)
         if not have:
             continue
-        stats = {v: {d: mean_and_sem(r) for d, r in returns_of(dirs[v]).items()} for v in have}
-        late = {v: {d: mean_and_sem(r) for d, r in returns_of(dirs[v], LATE).items()} for v in have}
-        lines += [f"### {env}", "", *stats_table("variant (law/unapplied[/return][/layout][/tag])", dirs, stats), ""]
+        stats = {v: {d: mean_and_sem(r) for d, r in returns_of(dirs[v], 1, upto).items()} for v in have}
+        late = {v: {d: mean_and_sem(r) for d, r in returns_of(dirs[v], LATE, upto).items()} for v in have}
+        lines += [f"### {env}", "", *stats_table("variant (law/unapplied[/return][/layout][/tag])", dirs, stats, upto),
+                  ""]
         lines += [f"Mean of each seed's last {LATE} evaluations:", "",
-                  *stats_table(f"variant, last {LATE}", dirs, late)]
+                  *stats_table(f"variant, last {LATE}", dirs, late, upto)]
         base = BASELINE if BASELINE in have else next((v for v in have if v.startswith(BASELINE + " ")), None)
         if base is not None:
             lines += ["", f"Final return's margin over {base} (difference of means / combined s.e.m.; "
@@ -248,6 +252,9 @@ def main(argv=None) -> int:
                              "(e.g. the paper table's send/fallback runs); repeatable, and a label given "
                              "twice reads its delays from each directory (a program split in parts)")
     parser.add_argument("--tag", default="", help="names runs trained with extra flags (after --) in their directories")
+    parser.add_argument("--updates", type=int, metavar="N",
+                        help="tables at a budget: each run's evaluations up to N updates (RESULTS_<N>.md; "
+                             "a run that stopped short of N is marked unfinished)")
     parser.add_argument("train_flags", nargs="*", help="after --: more flags for d2ac_jax.train, after the layout's "
                                                        "(e.g. -- --set critic_lr=3e-4); needs --tag")
     args = parser.parse_args(argv)
@@ -272,15 +279,19 @@ def main(argv=None) -> int:
     all_variants = sorted({v for v in variants} | {
         name.split("_", 1)[1].replace("_", "/") for name in os.listdir(args.out)
         if os.path.isdir(os.path.join(args.out, name)) and name.split("_", 1)[0] in envs})
-    body = table(args.out, envs, all_variants, references)  # first: it refuses a delay found in two parts
-    for env in envs:
-        figure(args.out, env, all_variants, references)
-    with open(os.path.join(args.out, "RESULTS.md"), "w") as f:
+    upto = args.updates
+    body = table(args.out, envs, all_variants, references, upto)  # first: it refuses a delay found in two parts
+    if upto is None:
+        for env in envs:
+            figure(args.out, env, all_variants, references)
+    name = "RESULTS.md" if upto is None else f"RESULTS_{upto}.md"
+    at = "the last evaluation" if upto is None else f"the last evaluation at or before {upto:,} updates"
+    with open(os.path.join(args.out, name), "w") as f:
         f.write("# SDR target laws: final evaluation return\n\n"
-                "Mean ± s.e.m. over seeds at the last evaluation; bold: within one s.e.m. of the best.\n"
+                f"Mean ± s.e.m. over seeds at {at}; bold: within one s.e.m. of the best.\n"
                 + "".join(f"Reference {label}: {', '.join(d)}.\n" for label, d in references.items()) + "\n"
                 + body)
-    print(f"wrote {os.path.join(args.out, 'RESULTS.md')}")
+    print(f"wrote {os.path.join(args.out, name)}")
     return rc
 
 

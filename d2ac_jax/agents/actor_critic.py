@@ -105,20 +105,37 @@ def make_agent(config: AgentConfig) -> Agent:
     augmented = config.history_size > 0
     nstep = spec.sdr and config.sdr_return == "nstep"
 
-    def augment(obs: jax.Array, history: jax.Array | None, n: int) -> jax.Array:
-        """``obs`` [..., obs_dim] with the newest ``n`` actions of ``history`` [..., M, act] appended."""
+    in_flight_input = config.in_flight_input
+    credit = config.credits_rewards
+    true_critic = config.true_critic
+
+    def augment(obs: jax.Array, history: jax.Array | None, n: int, in_flight: jax.Array | None) -> jax.Array:
+        """``obs`` [..., obs_dim] with the newest ``n`` actions of ``history`` [..., M, act] appended.
+
+        With ``sdr_input: in_flight`` only the newest ``in_flight`` [...] (int) of them are kept
+        (the older ones, which the observation already reflects, are zeroed) and a 0/1 mask of
+        the kept slots [..., n] follows, so a zero action and an empty slot differ.
+        """
         if n == 0:
             return obs
         if history is None:
             raise ValueError(f"{config.algo} needs the action history (info['action_history']) as input")
         recent = history[..., history.shape[-2] - n:, :]
-        return jnp.concatenate([obs, recent.reshape(recent.shape[:-2] + (-1,))], axis=-1)
+        parts = [obs]
+        if in_flight_input:
+            if in_flight is None:
+                raise ValueError(f"{config.algo} with sdr_input: in_flight needs the env's info['in_flight']")
+            kept = (jnp.arange(n) >= n - jnp.asarray(in_flight)[..., None]).astype(obs.dtype)
+            recent = recent * kept[..., None]
+            parts.append(kept)
+        parts.insert(1, recent.reshape(recent.shape[:-2] + (-1,)))
+        return jnp.concatenate(parts, axis=-1)
 
-    def actor_input(obs, history):
-        return augment(obs, history, config.actor_history)
+    def actor_input(obs, history, in_flight=None):
+        return augment(obs, history, config.actor_history, in_flight)
 
-    def critic_input(obs, history):
-        return augment(obs, history, config.critic_history)
+    def critic_input(obs, history, in_flight=None):
+        return augment(obs, history, config.critic_history, in_flight)
 
     def init(key: jax.Array, pmf: jax.Array, history_used: jax.Array | int | None = None) -> AgentState:
         """Fresh parameters; ``pmf`` ``[window]`` is the target's delay pmf.
@@ -129,9 +146,10 @@ def make_agent(config: AgentConfig) -> Agent:
         pkey, ckey = jax.random.split(key)
         obs = jnp.zeros((1, config.obs_size))
         history = jnp.zeros((1, config.history_size, config.action_size))
+        in_flight = jnp.zeros((1,), jnp.int32)
         act = jnp.zeros((1, config.action_size))
-        policy_params = policy.init(pkey, actor_input(obs, history))
-        critic_params = critic.init(ckey, critic_input(obs, history), act)
+        policy_params = policy.init(pkey, actor_input(obs, history, in_flight))
+        critic_params = critic.init(ckey, critic_input(obs, history, in_flight), act)
         log_alpha = jnp.asarray(config.init_log_alpha, jnp.float32)
         return AgentState(
             policy_params=policy_params,
@@ -223,42 +241,70 @@ def make_agent(config: AgentConfig) -> Agent:
             return jax.vmap(weigh)(batch["episode_end"], mass)
         return jax.vmap(weigh, in_axes=(0, None))(batch["episode_end"], state.pmf)
 
+    def soft_values(state: AgentState, policy_x: jax.Array, critic_x: jax.Array, key: jax.Array) -> jax.Array:
+        """``z' - alpha log pi'`` ``[N]``: next actions from the policy on ``policy_x`` [N, ...], scored
+        by the target critic on ``critic_x`` [N, ...] (the next policy per spec)."""
+        alpha = jnp.exp(state.log_alpha)
+        act_key, noise_key = jax.random.split(key)
+        next_policy = state.target_policy_params if spec.target_policy else state.policy_params
+        next_action, next_log_prob = sample_tanh_gaussian(act_key, *target_pass_policy.apply(next_policy, policy_x))
+        next_mean, next_std = target_pass_critic.apply(state.target_critic_params, critic_x, next_action)
+        if spec.distributional:
+            noise = jnp.clip(jax.random.normal(noise_key, next_mean.shape), -config.target_noise_clip,
+                             config.target_noise_clip)
+            next_return = (next_mean + next_std * noise)[0]
+        else:
+            next_return = jnp.min(next_mean, axis=0)
+        return next_return - alpha * next_log_prob
+
+    def row_inputs(state: AgentState, batch: Batch) -> tuple[jax.Array, jax.Array]:
+        """The policy's and critic's inputs ``[B, ...]`` at index 0 of the windows."""
+        history = batch["history"][:, 0] if augmented else None
+        in_flight = batch["in_flight"][:, 0] if in_flight_input else None
+        policy_x = actor_input(batch["obs"][:, 0], history, in_flight)
+        if true_critic:
+            return policy_x, critic_input(batch["true_obs"][:, 0], history, batch["true_in_flight"][:, 0])
+        return policy_x, critic_input(batch["obs"][:, 0], history, in_flight)
+
+    def next_row_inputs(state: AgentState, batch: Batch, rows: slice) -> tuple[jax.Array, jax.Array]:
+        """The policy's and critic's inputs ``[B, R, ...]`` at the next observations of window rows ``rows``."""
+        pick = lambda x: x[:, rows]  # noqa: E731
+        next_history = policy_in_flight = critic_in_flight = None
+        if augmented:  # the history after sending `action`: shift in the action
+            next_history = shift_history(pick(batch["history"]), pick(batch["action"]), state.history_used)
+        if in_flight_input:  # every sent action the next observation does not reflect (at most the run's)
+            policy_in_flight = jnp.minimum(pick(batch["action_lag"]), state.history_used)
+        policy_x = actor_input(pick(batch["next_obs"]), next_history, policy_in_flight)
+        if true_critic:
+            critic_x = critic_input(pick(batch["next_true_obs"]), next_history, pick(batch["next_true_in_flight"]))
+        else:
+            critic_x = critic_input(pick(batch["next_obs"]), next_history, policy_in_flight)
+        return policy_x, critic_x
+
     def critic_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         if spec.aligned_critic:
             return aligned_critic_step(state, batch, key)
-        obs, action = batch["obs"][:, 0], batch["action"][:, 0]
-        history = batch["history"][:, 0] if augmented else None
+        action = batch["action"][:, 0]
         b, w = batch_shape(state, batch)
         with jax.named_scope("target_pass"):  # scopes: profiles attribute device time per phase
-            alpha = jnp.exp(state.log_alpha)
-            act_key, noise_key = jax.random.split(key)
-
-            # All window targets in one pass over [batch * window] next observations.
-            next_obs = batch["next_obs"].reshape((b * w, -1))
-            next_history = None
-            if augmented:  # the history after sending `action`: shift in the action
-                next_history = shift_history(batch["history"], batch["action"], state.history_used)
-                next_history = next_history.reshape((b * w,) + next_history.shape[2:])
-            next_policy = state.target_policy_params if spec.target_policy else state.policy_params
-            next_action, next_log_prob = sample_tanh_gaussian(
-                act_key, *target_pass_policy.apply(next_policy, actor_input(next_obs, next_history)))
-            next_mean, next_std = target_pass_critic.apply(state.target_critic_params,
-                                                           critic_input(next_obs, next_history), next_action)
-            if spec.distributional:
-                noise = jnp.clip(jax.random.normal(noise_key, next_mean.shape), -config.target_noise_clip,
-                                 config.target_noise_clip)
-                next_return = (next_mean + next_std * noise)[0]
-            else:
-                next_return = jnp.min(next_mean, axis=0)
-            next_value = (next_return - alpha * next_log_prob).reshape((b, w))
-            step_y = jax.vmap(sdr.nstep_targets if nstep else sdr.step_targets, in_axes=(0, 0, 0, None))(
-                batch["reward"], batch["terminal"], next_value, config.gamma)
-            weights, arrived = target_weights(state, batch)
+            if credit:  # one bootstrap, at row 0's next observation
+                next_value = soft_values(state, *(x[:, 0] for x in next_row_inputs(state, batch, slice(0, 1))), key)
+                own, cut, arrived = jax.vmap(sdr.credit_terms, in_axes=(0, 0, 0, 0, 0, None))(
+                    batch["inner_reward"], batch["applied_lag"], batch["inner_terminal"], batch["terminal"],
+                    batch["episode_end"], config.gamma)
+                step_y = (own + config.gamma * (1.0 - cut) * next_value)[:, None]
+                weights = jnp.ones_like(step_y)
+            else:  # all window targets in one pass over [batch * window] next observations
+                flat = lambda x: x.reshape((b * w,) + x.shape[2:])  # noqa: E731
+                next_value = soft_values(state, *map(flat, next_row_inputs(state, batch, slice(None))),
+                                         key).reshape((b, w))
+                step_y = jax.vmap(sdr.nstep_targets if nstep else sdr.step_targets, in_axes=(0, 0, 0, None))(
+                    batch["reward"], batch["terminal"], next_value, config.gamma)
+                weights, arrived = target_weights(state, batch)
             target = jax.lax.stop_gradient(jnp.sum(weights * step_y, axis=1))
         # sdr_unapplied=drop: windows whose action's consequence cannot have arrived leave the loss.
         keep = arrived if config.sdr_unapplied == "drop" else None
-
-        critic_obs = critic_input(obs, history)
+        critic_obs = row_inputs(state, batch)[1]
 
         def loss_fn(params):
             mean, std = critic.apply(params, critic_obs, action)
@@ -278,9 +324,7 @@ def make_agent(config: AgentConfig) -> Agent:
 
     def _actor_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         alpha = jnp.exp(state.log_alpha)
-        obs = batch["obs"][:, 0]
-        history = batch["history"][:, 0] if augmented else None
-        policy_obs, critic_obs = actor_input(obs, history), critic_input(obs, history)
+        policy_obs, critic_obs = row_inputs(state, batch)
         valid = None
         if spec.aligned_critic:  # a_t acts on the state seen d steps later
             d, valid = aligned_index(state, batch)
@@ -336,17 +380,20 @@ def make_agent(config: AgentConfig) -> Agent:
             state, actor_metrics = (actor_step if with_actor else skip)(state, batch, actor_key)
         return state, {**metrics, **actor_metrics, "actor_updates": do_actor.astype(jnp.float32)}
 
-    def act(policy_params: Params, obs: jax.Array, key: jax.Array, history: jax.Array | None = None) -> jax.Array:
+    def act(policy_params: Params, obs: jax.Array, key: jax.Array, history: jax.Array | None = None,
+            in_flight: jax.Array | None = None) -> jax.Array:
         """Stochastic actions ``[..., act_dim]`` for exploration.
 
         ``history`` (``[..., M, act_dim]``, the env's ``info['action_history']``)
-        is needed when the policy is state-augmented.
+        is needed when the policy is state-augmented, and ``in_flight``
+        (``[...]`` int, ``info['in_flight']``) with ``sdr_input: in_flight``.
         """
-        return sample_tanh_gaussian(key, *policy.apply(policy_params, actor_input(obs, history)))[0]
+        return sample_tanh_gaussian(key, *policy.apply(policy_params, actor_input(obs, history, in_flight)))[0]
 
-    def act_deterministic(policy_params: Params, obs: jax.Array, history: jax.Array | None = None) -> jax.Array:
+    def act_deterministic(policy_params: Params, obs: jax.Array, history: jax.Array | None = None,
+                          in_flight: jax.Array | None = None) -> jax.Array:
         """``tanh(mean)``: the evaluation policy."""
-        return jnp.tanh(policy.apply(policy_params, actor_input(obs, history))[0])
+        return jnp.tanh(policy.apply(policy_params, actor_input(obs, history, in_flight))[0])
 
     return Agent(init=init, update=update, critic_step=critic_step, actor_step=actor_step, act=act,
                  act_deterministic=act_deterministic)

@@ -78,8 +78,31 @@ class DelayedState:
     step), ``action_lag`` (int32: the step's sent action index ``t`` minus the
     sent index of the newest action reflected in the observation shown; 0
     without delay, ``t + 1`` when none is; 0 after ``reset``, where no action
-    was sent; the SDR ``hindsight`` target reads it) and ``steps`` (int32
-    agent steps).
+    was sent; the SDR ``hindsight`` target reads it), ``in_flight`` (int32:
+    how many of the sent actions the observation shown does not reflect yet,
+    the newest slots of ``action_history`` that together with it make the
+    agent's state; ``action_lag`` of the step that showed it, at most the
+    history slots the run fills, 0 after any reset) and ``steps`` (int32 agent steps).
+
+    What the step did to the inner env, for a learner that credits each
+    reward to the action that earned it: ``inner_reward`` (float32, the
+    inner env's reward of this step, 0 once it has ended), ``applied_lag``
+    (int32, this step's sent index ``t`` minus the sent index of the action
+    the inner env applied, ``t + 1`` for the zeros applied before any action
+    arrived; -1 once it has ended) and
+    ``inner_terminal`` (float32, 1 at the step the inner env terminated).
+    They describe the step in the sender's log: an observation packet that
+    carries the per-step rewards and action stamps since the last one brings
+    them to the agent when it arrives, as the cumulative reward does for
+    their sum.
+
+    And the state itself, as a learner reads it in hindsight (every
+    observation arrives within the max delay, also one a newer observation
+    overtook, so a log of arrivals holds it that much later): ``true_obs``
+    (``[obs_dim]``, the inner env's observation now) and ``true_in_flight``
+    (int32, how many sent actions it does not reflect yet: 0 without an
+    action delay), with ``next_true_obs``/``next_true_in_flight`` the same
+    values of the step just taken, which an auto-reset keeps.
     """
 
     inner: State
@@ -245,7 +268,15 @@ class DelayedEnv:
             "action_history": jnp.zeros((self.history_length, act_dim), jnp.float32),
             "applied_action": jnp.zeros((act_dim,), jnp.float32),
             "action_lag": zero_i,
+            "in_flight": zero_i,
             "steps": zero_i,
+            "inner_reward": zero_f,
+            "applied_lag": jnp.full((), -1, jnp.int32),
+            "inner_terminal": zero_f,
+            "true_obs": obs,
+            "true_in_flight": zero_i,
+            "next_true_obs": obs,
+            "next_true_in_flight": zero_i,
         }
         return DelayedState(
             inner=inner,
@@ -305,6 +336,7 @@ class DelayedEnv:
         shown_cum_reward = cum_reward[shown]
         shown_terminated = terminated[shown]
         shown_truncated = truncated[shown]
+        true_in_flight = jnp.minimum(t - inner_stamp, q.history_used)
         history = state.info["action_history"]
         if history.shape[0] > 0:
             # Rings padded for a delay sweep: the run fills only its own slots (see reset's history_used).
@@ -339,7 +371,16 @@ class DelayedEnv:
             "action_history": history,
             "applied_action": applied,
             "action_lag": t - stamp[shown],
+            # At most the history slots the run fills: past the inner env's end it grows unbounded.
+            "in_flight": jnp.minimum(t - stamp[shown], q.history_used),
             "steps": now,
+            "inner_reward": jnp.where(ended, 0.0, stepped.reward).astype(jnp.float32),
+            "applied_lag": jnp.where(ended, -1, t - applied_sent),
+            "inner_terminal": jnp.where(ended, 0.0, new_terminated),
+            "true_obs": jnp.asarray(inner.obs),
+            "true_in_flight": true_in_flight,
+            "next_true_obs": jnp.asarray(inner.obs),
+            "next_true_in_flight": true_in_flight,
         }
         return DelayedState(
             inner=inner,

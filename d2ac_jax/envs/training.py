@@ -109,11 +109,12 @@ class TrainingEnv:
     def _auto_reset(self, state: AutoResetState, stepped: DelayedState) -> AutoResetState:
         fresh = jax.vmap(self.env.reset_from)(state.first_inner, stepped.queues.key, stepped.queues.obs_pmf,
                                               stepped.queues.action_pmf, stepped.queues.history_used)
-        # The reset replaces the queues and physics but not what this step reported.
+        # The reset replaces the queues and physics but not what this step reported
+        # (``in_flight``, ``true_obs`` and the history describe the new state: they reset).
+        reported = ("terminated", "truncated", "action_lag", "inner_reward", "applied_lag", "inner_terminal",
+                    "next_true_obs", "next_true_in_flight")
         fresh = fresh.replace(reward=stepped.reward, done=stepped.done, metrics=stepped.metrics,
-                              info={**fresh.info, "terminated": stepped.info["terminated"],
-                                    "truncated": stepped.info["truncated"],
-                                    "action_lag": stepped.info["action_lag"]})
+                              info={**fresh.info, **{k: stepped.info[k] for k in reported}})
         done = stepped.done > 0
 
         def where_done(a, b):
