@@ -6,8 +6,10 @@ in the delayed env, and writes brax's interactive HTML viewer of the true,
 undelayed physics states (``DelayedState.pipeline_state``), with the run's
 name, the seed, the delay and the episode's return in the page. The policy
 acts on what it is shown (delayed observations), the viewer shows what
-happened. Runs on a CPU; the page needs a browser with internet access for
-the viewer's scripts (three.js and brax's viewer, from public CDNs), no GPU.
+happened. Runs on a CPU, no GPU. The page is one self-contained file (about
+2 MB): the viewer's scripts (three.js, lil-gui, pako, brax's viewer) are
+vendored in ``d2ac_jax/viewer_assets/`` and inlined by
+``d2ac_jax.viewer_page``, so it opens by double-click in a browser offline.
 
 The MuJoCo envs are drawn from their brax System, ``pendulum`` by posing a
 one-rod model (``PendulumEnv.view``); ``counter`` and ``point`` have nothing
@@ -171,9 +173,10 @@ def episode(cfg, trainer, state, seed: int = 0, delay: str | None = None, episod
 
 
 def page(cfg, trainer, ep: dict, run_name: str, seed: int, step: int) -> str:
-    """brax's HTML viewer of ``ep["states"]`` with a header naming the run, seed, delay and return."""
+    """brax's HTML viewer of ``ep["states"]``, self-contained, with a header naming the run, seed, delay and return."""
     import jax
-    from brax.io import html
+
+    from d2ac_jax.viewer_page import viewer_html
 
     inner = trainer.env.env.env  # EpisodeWrapper around the brax env; attributes pass through
     if hasattr(inner, "view"):  # a pure-JAX env that poses a MuJoCo model itself (pendulum)
@@ -182,7 +185,7 @@ def page(cfg, trainer, ep: dict, run_name: str, seed: int, step: int) -> str:
         # The viewer plays one state per sys.opt.timestep: an agent step's worth (dt) plays in real time.
         sys_ = inner.sys.tree_replace({"opt.timestep": inner.dt})
         states = [jax.tree.map(lambda x: x[i], ep["states"]) for i in range(ep["length"] + 1)]
-    text = html.render(sys_, states, height="85vh", colab=False)
+    text = viewer_html(sys_, states, height="85vh")
     title = (f"{run_name}: {cfg.algo} on {cfg.env}, seed {seed}, obs delay {ep['delay']}, action delay "
              f"{cfg.action_delay}; return {ep['return']:.2f} over {ep['length']} agent steps "
              f"(checkpoint at env step {step:,})")
@@ -197,6 +200,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from d2ac_jax.checkpoint import CheckpointError
     from d2ac_jax.config import ConfigError
+    from d2ac_jax.viewer_page import ViewerPageError
 
     try:
         cfg, trainer, state, step = load_run(args.run_dir, args.step)
@@ -210,7 +214,7 @@ def main(argv=None) -> int:
                 f.write(text)
         except OSError as e:
             raise RenderError(f"cannot write {out}: {e.strerror}") from None
-    except (RenderError, ConfigError, CheckpointError) as e:
+    except (RenderError, ConfigError, CheckpointError, ViewerPageError) as e:
         print("error: " + " ".join(str(e).split()), file=sys.stderr)
         return EXIT_BAD_INPUT
     print(f"wrote {out}: seed {args.seed}, obs delay {ep['delay']}, return {ep['return']:.2f} over "

@@ -6,9 +6,15 @@ stepped by hand with the trainer's own env and policy.
 """
 
 import base64
+import contextlib
+import hashlib
+import html.parser as html_parser
+import io
 import json
 import os
 import re
+import shutil
+import subprocess
 import zlib
 
 import jax
@@ -156,3 +162,205 @@ def test_page_holds_the_episode_stepped_by_hand(tiny_run, tmp_path, capsys):
     assert f"return {rewards.sum():.2f} over {len(rewards)} agent steps" in title
     assert 'id="brax-viewer"' in page
 
+
+
+# --- The page is self-contained: nothing fetched, every module in the import map, drawn offline. ---
+
+BRAX_DIR = os.path.dirname(__import__("brax").__file__)
+ASSETS = os.path.join(os.path.dirname(render.__file__), "viewer_assets")
+# A module specifier after `from`, a bare `import`, or `import(`: what a browser would resolve.
+IMPORTS = re.compile(r"""(?:^|[;\s}])(?:import|export)\b[^'"]*?\bfrom\s*(['"])(.+?)\1|\bimport\s*\(?\s*(['"])(.+?)\3""")
+
+
+def _specifiers(js: str) -> set:
+    return {m.group(2) or m.group(4) for m in IMPORTS.finditer(js)}
+
+
+class _Tags(html_parser.HTMLParser):
+    """Every start tag's attributes and every script's type and text."""
+
+    def __init__(self):
+        super().__init__()
+        self.attrs, self.scripts, self._in = [], [], None
+
+    def handle_starttag(self, tag, attrs):
+        self.attrs.append((tag, dict(attrs)))
+        if tag == "script":
+            self._in = [dict(attrs).get("type", ""), ""]
+
+    def handle_data(self, data):
+        if self._in is not None:
+            self._in[1] += data
+
+    def handle_endtag(self, tag):
+        if tag == "script" and self._in is not None:
+            self.scripts.append(tuple(self._in))
+            self._in = None
+
+
+@pytest.fixture(scope="module")
+def pendulum_page(pendulum_run, tmp_path_factory):
+    """``(path, text, tags)`` of the page render writes for the pendulum run."""
+    out = tmp_path_factory.mktemp("page") / "pendulum.html"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert render.main([pendulum_run, "-o", str(out)]) == 0
+    text = out.read_text()
+    tags = _Tags()
+    tags.feed(text)
+    return out, text, tags
+
+
+def _modules(tags) -> dict:
+    """The page's import map, each data: URL decoded: ``{specifier: JS source}``."""
+    (imap,) = [json.loads(body) for kind, body in tags.scripts if kind == "importmap"]
+    out = {}
+    for spec, url in imap["imports"].items():
+        head, _, data = url.partition(",")
+        assert head == "data:text/javascript;base64", (spec, head)
+        out[spec] = base64.b64decode(data).decode()
+    return out
+
+
+def _is_local(url: str) -> bool:
+    """A URL a browser resolves without the network: inline data, a fragment, nothing."""
+    return url == "" or url.startswith(("data:", "#"))
+
+
+def test_page_references_no_network_url(pendulum_page):
+    _, text, tags = pendulum_page
+    for tag, attrs in tags.attrs:
+        for name in ("src", "href", "srcset", "data", "action"):
+            assert _is_local(attrs.get(name, "")), (tag, name, attrs[name])
+    modules = _modules(tags)
+    inline = [body for kind, body in tags.scripts if kind == "module"]
+    assert inline and all(_is_local(spec) or spec in modules for js in inline for spec in _specifiers(js))
+    for spec, js in modules.items():
+        for used in _specifiers(js):
+            assert not re.match(r"(?:[a-z][a-z0-9+.-]*:)?//", used), (spec, used)
+    # The CDN hosts brax's template names appear nowhere (the vendored scripts do not name them either).
+    for host in ("unpkg.com", "cdn.jsdelivr.net", "//cdn"):
+        assert host not in text
+    # Two classic scripts, inlined byte for byte in the template's order; the system JSON still rides along.
+    classic = [body.strip("\n") for kind, body in tags.scripts if kind == ""]
+    with open(os.path.join(ASSETS, "es-module-shims-1.6.3", "es-module-shims.js")) as f:
+        assert classic[0] == f.read().strip("\n")
+    with open(os.path.join(ASSETS, "pako-2.1.0", "pako.min.js")) as f:
+        assert classic[1] == f.read().strip("\n")
+    assert len(_embedded(text)["states"]["x"]) >= 16
+    # Each bundled component's licence text rides in the page.
+    for name in ("Guy Bedford", "Vitaly Puzrin", "Jean-loup Gailly", "three.js authors", "George Michael Brower",
+                 "Apache License"):
+        assert name in text.split("</head>")[0], name
+
+
+def test_every_import_resolves_in_the_import_map(pendulum_page):
+    """Starting from the page's module script, every import is a key of the import map, and each key is
+    reached: the map holds exactly the modules the viewer loads, as their packages ship them."""
+    _, _, tags = pendulum_page
+    modules = _modules(tags)
+    (entry,) = [body for kind, body in tags.scripts if kind == "module"]
+    seen, todo = set(), sorted(_specifiers(entry))
+    while todo:
+        spec = todo.pop()
+        assert spec in modules, f"{spec!r} is imported but not in the import map"
+        if spec not in seen:
+            seen.add(spec)
+            todo += sorted(_specifiers(modules[spec]))
+    assert seen == set(modules)
+    assert {"three", "three/addons/controls/OrbitControls.js", "lilgui", "viewer"} <= seen
+    # brax's modules are the installed wheel's, their "./X.js" imports renamed; the others the vendored files.
+    js_dir = os.path.join(BRAX_DIR, "visualizer", "js")
+    for name in os.listdir(js_dir):
+        spec = "viewer" if name == "viewer.js" else "brax-viewer/" + name
+        with open(os.path.join(js_dir, name)) as f:
+            assert modules[spec].replace("'brax-viewer/", "'./") == f.read(), name
+    with open(os.path.join(ASSETS, "three-0.150.1", "three.module.js")) as f:
+        assert modules["three"] == f.read()
+
+
+def test_vendored_files_are_what_braxs_template_names():
+    """Every package@version the brax template fetches is vendored with its licence; the files match
+    the README's checksums, and the brax files the installed wheel's."""
+    with open(os.path.join(BRAX_DIR, "visualizer", "index.html")) as f:
+        template = f.read()
+    wanted = set(re.findall(r"https://[^\"]*?/(es-module-shims|three|pako|lil-gui)@([\d.]+)/", template))
+    assert {name for name, _ in wanted} == {"es-module-shims", "three", "pako", "lil-gui"}
+    wanted.add(("brax", __import__("brax").__version__))
+    assert {tuple(d.rsplit("-", 1)) for d in os.listdir(ASSETS) if os.path.isdir(os.path.join(ASSETS, d))} == wanted
+    for name, version in wanted:
+        assert any(f.startswith("LICENSE") for f in os.listdir(os.path.join(ASSETS, f"{name}-{version}")))
+    with open(os.path.join(ASSETS, "README.md")) as f:
+        listed = dict(reversed(line.split()) for line in f.read().split("```")[1].split("\n") if line.strip())
+    on_disk = {os.path.relpath(os.path.join(d, f), ASSETS) for d, _, fs in os.walk(ASSETS) for f in fs} - {"README.md"}
+    assert set(listed) == on_disk
+    for rel, digest in listed.items():
+        with open(os.path.join(ASSETS, rel), "rb") as f:
+            assert hashlib.sha256(f.read()).hexdigest() == digest, rel
+    for name in os.listdir(os.path.join(BRAX_DIR, "visualizer", "js")):
+        with open(os.path.join(BRAX_DIR, "visualizer", "js", name), "rb") as a, \
+                open(os.path.join(ASSETS, "brax-0.14.2", name), "rb") as b:
+            assert a.read() == b.read(), name
+
+
+def test_a_brax_page_naming_other_versions_is_refused(pendulum_run, tmp_path, capsys, monkeypatch):
+    from brax.io import html
+
+    from d2ac_jax import viewer_page
+
+    page = html.render_from_json("{}", height="85vh", colab=False, base_url=None)  # brax's page, CDNs and all
+    for old, new, named in [("three@0.150.1", "three@0.160.0", "three@0.160.0"),
+                            ("pako@2.1.0", "pako@2.1.1", "pako@2.1.1/dist/pako.min.js")]:
+        with pytest.raises(viewer_page.ViewerPageError, match=re.escape(named)):
+            viewer_page.self_contained(page.replace(old, new))
+    assert "unpkg" not in viewer_page.self_contained(page)
+    # Through the CLI: one line, exit 2, no page.
+    monkeypatch.setattr(viewer_page, "BRAX_VERSION", "0.0.1")
+    assert render.main([pendulum_run, "-o", str(tmp_path / "p.html")]) == 2
+    assert "vendors the viewer scripts of brax 0.0.1" in _one_error_line(capsys.readouterr().err)
+    assert not (tmp_path / "p.html").exists()
+
+
+def _browser():
+    return next((b for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)), None)
+
+
+def _shot(page, png):
+    """``(rgb [H, W, 3] in 0..255, console lines)``: headless Chromium's 800 x 600 screenshot of ``page``
+    from file://, every network request sent to a dead proxy."""
+    import matplotlib.image
+
+    run = subprocess.run([_browser(), "--headless", "--no-sandbox", "--enable-unsafe-swiftshader",
+                          "--proxy-server=127.0.0.1:9", "--proxy-bypass-list=<-loopback>",
+                          "--enable-logging=stderr", "--v=0", f"--screenshot={png}", "--window-size=800,600",
+                          "--virtual-time-budget=10000", page.as_uri()],
+                         capture_output=True, text=True, timeout=120)
+    assert png.exists(), run.stderr[-2000:]
+    return matplotlib.image.imread(png)[..., :3] * 255, [line for line in run.stderr.splitlines() if "CONSOLE" in line]
+
+
+def _rod_pixels(rgb) -> int:
+    """Pixels of the pendulum rod's colour (MJCF rgba 0.8 0.3 0.2, shaded): red well above green and blue."""
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return int(np.sum((r - g > 60) & (r - b > 60)))
+
+
+@pytest.mark.slow  # a headless browser, twice: about 25 s
+@pytest.mark.skipif(_browser() is None, reason="no chromium to draw the page")
+def test_headless_chromium_draws_the_page_offline(pendulum_page, tmp_path):
+    """Offline, the page as written shows the viewer's canvas with the rod on it; brax's own page of
+    the same system (its scripts on CDNs) shows neither, so the counts tell a drawn page from a blank one."""
+    from brax.io import html
+
+    from d2ac_jax.envs.pendulum import PendulumEnv
+
+    path, _, _ = pendulum_page
+    rgb, console = _shot(path, tmp_path / "page.png")
+    assert not [line for line in console if "Uncaught" in line], console
+    assert np.mean(rgb.min(axis=-1) < 250) > 0.5  # the canvas (grey sky) fills most of the window
+    assert _rod_pixels(rgb) > 200
+
+    cdn = tmp_path / "cdn.html"
+    cdn.write_text(html.render(*PendulumEnv().view(np.zeros((3, 2))), height="85vh", colab=False))
+    rgb, console = _shot(cdn, tmp_path / "cdn.png")
+    assert any("pako is not defined" in line for line in console), console
+    assert np.mean(rgb.min(axis=-1) < 250) < 0.05 and _rod_pixels(rgb) == 0
