@@ -224,10 +224,12 @@ class TrainConfig(LearnerConfig):
 
     def __post_init__(self):
         _check_fields(self)
-        from d2ac_jax.envs.registry import BACKENDS, ENV_NAMES
+        from d2ac_jax.envs.registry import BACKENDS, EnvSpecError, check_env_name
 
-        if self.env not in ENV_NAMES:
-            raise ConfigError(f"env: unknown env {self.env!r}; choose one of {', '.join(ENV_NAMES)}")
+        try:  # a built-in name or a factory spec (FILE.py:FACTORY); the factory loads at the CLI, once
+            check_env_name(self.env)
+        except EnvSpecError as e:
+            raise ConfigError(f"env: {e}") from None
         if self.backend not in BACKENDS:
             raise ConfigError(f"backend: unknown backend {self.backend!r}; choose one of {', '.join(BACKENDS)}")
         self._validate_learner()

@@ -119,7 +119,7 @@ def _fits_cpu(cfg) -> bool:
     return cfg.num_envs <= CPU_MAX_ENVS and cfg.total_steps <= CPU_MAX_TOTAL_STEPS
 
 
-def fit_platform(cfg, chosen: Collection[str], platform: str | None = None, base=None):
+def fit_platform(cfg, chosen: Collection[str], platform: str | None = None, base=None, source: str = "the config's"):
     """``(config, message)``: ``cfg`` with a CPU layout where the run is on a CPU and its layout is a GPU one.
 
     Args:
@@ -128,6 +128,8 @@ def fit_platform(cfg, chosen: Collection[str], platform: str | None = None, base
       platform: the devices' platform (default :func:`current_platform`).
       base: the config file's config before flags and ``--set`` (default
         ``cfg``): what the message reports, and the env steps per update kept.
+      source: whose layout ``base`` is, as the message names it ("the config's", or "the
+        default" where no config file was read).
 
     Returns the config unchanged and ``None`` on a non-CPU platform, when
     the config file's layout (``base``) already fits a CPU, or when the user chose every layout
@@ -143,11 +145,15 @@ def fit_platform(cfg, chosen: Collection[str], platform: str | None = None, base
     if not changes:
         return cfg, None
     new = cfg.replace(**changes)
-    was = (f"{base.num_envs} envs x {base.updates_per_step} updates per vector step, "
-           f"{base.total_steps:,} env steps per seed")
+    # Say which limit the layout is over: the defaults (20 envs) are long for a CPU, not GPU-wide.
+    wide, long = base.num_envs > CPU_MAX_ENVS, base.total_steps > CPU_MAX_TOTAL_STEPS
+    sized = "GPU-sized" if wide else "too long for a CPU"
+    why = ([f"{base.num_envs} envs x {base.updates_per_step} updates per vector step, over {CPU_MAX_ENVS} envs"]
+           if wide else []) + ([f"{base.total_steps:,} env steps per seed, over {CPU_MAX_TOTAL_STEPS:,}"]
+                               if long else [])
     ratio = new.num_envs / new.updates_per_step
     chose = ", ".join(f"{k}={v:,}" for k, v in changes.items())
-    message = (f"note: the devices are CPUs and the config's layout is GPU-sized ({was}), so this run takes a "
-               f"CPU layout: {chose} ({ratio:.3g} env steps per update; networks, learning rates and batch "
+    message = (f"note: the devices are CPUs and {source} layout is {sized} ({'; '.join(why)}), so this run takes "
+               f"a CPU layout: {chose} ({ratio:.3g} env steps per update; networks, learning rates and batch "
                f"unchanged); set any of these keys by flag, --set or --config to choose it yourself")
     return new, message

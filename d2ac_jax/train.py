@@ -48,14 +48,18 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from d2ac_jax.config import ALGORITHMS  # the one list of algorithms (docs/EXTENDING.md adds one there)
+
     p = _Parser(
         prog=f"{python_command()} -m d2ac_jax.train",
         description="Train D2AC or a baseline under random observation/action delays.",
         epilog="Delay specs: none, gamma, uniform, double_gaussian, constant:K, file:PATH. "
                "Exit codes: 0 done or --time-limit reached, 1 NaN/Inf or a failed checkpoint save, 2 bad input, "
                "130/143 interrupted.")
-    p.add_argument("--env", help="hopper, walker2d, ant, humanoid, reacher, halfcheetah (or toy: point, counter)")
-    p.add_argument("--algo", choices=["d2ac", "dsac", "sac", "sac_sdr", "sac_aug", "bpql"])
+    p.add_argument("--env", help="hopper, walker2d, ant, humanoid, reacher, halfcheetah (MJX), pendulum, toy point, "
+                                 "counter; or your own: FILE.py:FACTORY or package.module:FACTORY, FACTORY() "
+                                 "returning a brax.envs.Env (docs/EXTENDING.md)")
+    p.add_argument("--algo", choices=list(ALGORITHMS))
     p.add_argument("--delay", help="observation delay spec (the paper's setting); same as --obs-delay")
     p.add_argument("--obs-delay", help="observation delay spec")
     p.add_argument("--action-delay", help="action delay spec")
@@ -89,16 +93,41 @@ def _flag_values(args) -> dict:
         raise UsageError("--delay and --obs-delay disagree; give one of them")
     if args.delays and obs_delay is not None:
         raise UsageError("--delays trains several observation delays side by side; give it or --delay, not both")
-    mapping = {"env": args.env, "algo": args.algo, "obs_delay": obs_delay, "action_delay": args.action_delay,
+    env = None if args.env is None else _absolute_env(args.env)  # a factory file, absolute: resumable anywhere
+    mapping = {"env": env, "algo": args.algo, "obs_delay": obs_delay, "action_delay": args.action_delay,
                "num_seeds": args.seeds, "seed": args.seed, "total_steps": args.total_steps,
                "num_envs": args.num_envs, "eval_every": args.eval_every, "checkpoint_every": args.checkpoint_every,
                "delay_sweep": tuple(d.strip() for d in args.delays.split(",") if d.strip()) if args.delays else None}
     return {k: v for k, v in mapping.items() if v is not None}
 
 
+def _absolute_env(env: str) -> str:
+    from d2ac_jax.envs.registry import absolute_env_spec
+
+    return absolute_env_spec(env)
+
+
+def check_env(cfg) -> None:
+    """Loads a factory spec's env (import, call, sizes) before anything compiles; UsageError in one line."""
+    from d2ac_jax.envs.registry import EnvSpecError, is_factory_spec, load_env
+
+    if is_factory_spec(cfg.env):
+        try:
+            load_env(cfg.env)
+        except EnvSpecError as e:
+            raise UsageError(str(e)) from None
+
+
 def resolve_config(args):
     """The run's TrainConfig from (resume dir |) config file, flags and --set, validated."""
+    cfg = _resolve_config(args)
+    check_env(cfg)
+    return cfg
+
+
+def _resolve_config(args):
     from d2ac_jax import config as config_lib
+    from d2ac_jax.envs.registry import is_factory_spec
 
     flags = _flag_values(args)
     if args.resume:
@@ -119,23 +148,26 @@ def resolve_config(args):
         return cfg
     env = flags.get("env", "hopper")
     path = args.config
-    if path is None and os.path.isfile(os.path.join(REPO_CONFIGS, f"{env}.yaml")):
+    if path is None and not is_factory_spec(env) and os.path.isfile(os.path.join(REPO_CONFIGS, f"{env}.yaml")):
         path = os.path.join(REPO_CONFIGS, f"{env}.yaml")
     base = config_lib.load_yaml(path) if path else config_lib.TrainConfig()
     cfg = config_lib.apply_overrides(config_lib.from_dict(flags, base), args.set)
     # On CPUs a GPU layout (configs/*.yaml) the user did not choose becomes a CPU one (layout.py).
     from d2ac_jax import layout
-    cfg, note = layout.fit_platform(cfg, layout.user_keys(flags, args.set, args.config), base=base)
+    cfg, note = layout.fit_platform(cfg, layout.user_keys(flags, args.set, args.config), base=base,
+                                    source="the config's" if path else "the default")
     if note:
         print(note, file=sys.stderr)
     return cfg
 
 
 def default_out_dir(cfg) -> str:
+    from d2ac_jax.envs.registry import env_label
+
     delay = cfg.obs_delay if cfg.action_delay == "none" else f"{cfg.obs_delay}+{cfg.action_delay}"
     delay = delay.replace(":", "").replace("/", "_")
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return os.path.join("runs", f"{cfg.env}_{cfg.algo}_{delay}_{stamp}")
+    return os.path.join("runs", f"{env_label(cfg.env)}_{cfg.algo}_{delay}_{stamp}")
 
 
 @dataclasses.dataclass
@@ -518,14 +550,10 @@ class _Run:
 
     def loop(self) -> int:
         """Trains chunk after chunk until the total, a stop, a NaN or a failed save; the exit code."""
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+        from d2ac_jax.progress import TrainingProgress
 
-        columns = [TextColumn("[progress.description]{task.description}"), BarColumn(),
-                   TextColumn("{task.completed:,.0f}/{task.total:,.0f} env steps"),
-                   TextColumn("{task.fields[rates]}"), TextColumn("eval {task.fields[eval]}"),
-                   TimeElapsedColumn(), TimeRemainingColumn()]
         sched, code = self.sched, None
-        with Progress(*columns, console=self.console, disable=not self.console.is_terminal) as bar:
+        with TrainingProgress(self.console, disable=not self.console.is_terminal) as bar:
             task = bar.add_task("training", total=sched.env_steps(sched.total_iterations),
                                 completed=sched.env_steps(self.iterations), rates="", eval="-")
             try:
@@ -648,8 +676,10 @@ class _Run:
                            metrics)
             self.last_eval.update(_eval_summary(metrics["return_mean"].tolist(), self.log.labels))
             if not self.console.is_terminal:
-                self.console.print(f"env step {r.env_steps:,}: eval return {self.last_eval['text']} over seeds; "
-                                   f"{self.rates_text}")
+                # No rates before the first chunk (the first evaluation comes at the warm-up's end).
+                self.console.print(f"env step {r.env_steps:,}: eval return {self.last_eval['text']}"
+                                   + _over_seeds(self.cfg.num_seeds)
+                                   + (f"; {self.rates_text}" if self.rates_text else ""))
 
     # ------------------------------------------------------------------ checkpoints, time, the end
 
@@ -716,6 +746,9 @@ class _Run:
         summary = {"finished": finished, "env_steps": sched.env_steps(self.iterations),
                    "updates": sched.updates(self.iterations), "wall_time_s": round(self._wall(), 1),
                    "eval_return_per_seed": self.last_eval.get("per_seed"), "eval_return": self.last_eval["text"],
+                   # The same as numbers: mean and s.e.m. over seeds (null s.e.m. for one seed; both null
+                   # for a delay sweep, whose eval_return_per_delay has them per delay).
+                   "eval_return_mean": self.last_eval.get("mean"), "eval_return_sem": self.last_eval.get("sem"),
                    "config": self.cfg.to_dict(),
                    # Of this process (a resumed run's last part): results name the card and JAX.
                    "device": f"{self.device.device_kind} ({self.device.platform}) x {self.sweep.devices}",
@@ -729,7 +762,7 @@ class _Run:
             self.console.print(f"could not write {os.path.join(self.out_dir, 'summary.json')}: {e.strerror}")
         if finished:
             self.console.print(f"done: {summary['env_steps']:,} env steps per seed in {summary['wall_time_s']} s; "
-                               f"final eval return {self.last_eval['text']}")
+                               f"final eval return {self.last_eval['text']}{_over_seeds(self.cfg.num_seeds)}")
         self.console.print(f"results in {self.out_dir}  (plot: {python_command()} -m d2ac_jax.plot "
                            f"{shlex.quote(self.out_dir)})")
         return code
@@ -747,18 +780,39 @@ def _last_eval(out_dir: str) -> dict:
 
 
 def _eval_summary(returns: list[float], labels: list[dict]) -> dict:
-    """Mean ± s.e.m. over seeds, per delay setting when the run is a delay sweep."""
-    from d2ac_jax.evaluation import mean_and_sem
+    """Mean ± s.e.m. over seeds, per delay setting when the run is a delay sweep.
 
+    ``{"text", "per_seed"}`` and, without a sweep, ``"mean"`` and ``"sem"`` (None for one
+    seed), or with one, ``"per_delay"``: ``{delay: {"mean", "sem", "per_seed"}}``. The text
+    (``mean ± sem``, per delay in a sweep) gives no s.e.m. for one seed.
+    """
     groups: dict = {}
     for r, label in zip(returns, labels):
         groups.setdefault(label.get("delay"), []).append(r)
     if list(groups) == [None]:
-        mean, sem = mean_and_sem(returns)
-        return {"text": f"{mean:.1f} ± {sem:.1f}", "per_seed": returns}
-    per_delay = {d: dict(zip(("mean", "sem"), mean_and_sem(v)), per_seed=v) for d, v in groups.items()}
-    text = "; ".join(f"{d} {v['mean']:.1f} ± {v['sem']:.1f}" for d, v in per_delay.items())
+        stats = _mean_sem(returns)
+        return {"text": _stats_text(stats), "per_seed": returns, **stats}
+    per_delay = {d: {**_mean_sem(v), "per_seed": v} for d, v in groups.items()}
+    text = "; ".join(f"{d} {_stats_text(v)}" for d, v in per_delay.items())
     return {"text": text, "per_seed": returns, "per_delay": per_delay}
+
+
+def _mean_sem(returns: list[float]) -> dict:
+    """``{"mean", "sem"}`` over seeds; the s.e.m. of one seed is None (undefined), not 0."""
+    from d2ac_jax.evaluation import mean_and_sem
+
+    mean, sem = mean_and_sem(returns)
+    return {"mean": mean, "sem": sem if len(returns) > 1 else None}
+
+
+def _stats_text(stats: dict) -> str:
+    """``mean ± sem``, or the mean alone for one seed."""
+    return f"{stats['mean']:.1f}" + ("" if stats["sem"] is None else f" ± {stats['sem']:.1f}")
+
+
+def _over_seeds(num_seeds: int) -> str:
+    """What an eval return's ``±`` is over, for the printed lines."""
+    return f" over {num_seeds} seeds" if num_seeds > 1 else " (1 seed)"
 
 
 def dry_run(cfg, out_dir: str) -> int:
@@ -783,13 +837,14 @@ def main(argv=None, keep_signal_handlers: bool = False) -> int:
     """The command line; returns the exit code. ``keep_signal_handlers``: leave this run's
     SIGINT/SIGTERM handling in place after it (the process is about to end: a second signal
     during its shutdown still exits cleanly)."""
-    args = build_parser().parse_args(argv)
     try:
+        parser = build_parser()  # (imports the config module: --algo's choices are its ALGORITHMS)
         from d2ac_jax.checkpoint import CheckpointError
         from d2ac_jax.config import ConfigError
     except KeyboardInterrupt:
         print("interrupted before training started; nothing saved", file=sys.stderr)
         return EXIT_SIGNAL[signal.SIGINT]
+    args = parser.parse_args(argv)
     try:
         cfg = resolve_config(args)
         sched = Schedule.of(cfg)
