@@ -8,6 +8,7 @@ evaluation lines and summary.json's numbers. Bad factories are refused in one li
 
 import os
 import re
+import shlex
 import subprocess
 import sys
 
@@ -183,3 +184,22 @@ def test_spec_forms():
     assert registry.env_label("/x/y/rail.py:make") == "rail-make" and registry.env_label("pkg.mod:f") == "mod-f"
     with pytest.raises(config_lib.ConfigError, match="env: bad env spec"):
         config_lib.TrainConfig(env=":make")
+
+
+def test_extending_commands_validate(rail_dir, monkeypatch, capsys):
+    """docs/EXTENDING.md's shell lines, run in a directory holding its rail.py: the train commands
+    through --dry-run (full validation, no training), the printf that writes a delay file as is."""
+    monkeypatch.chdir(rail_dir)
+    lines = [line.strip() for b in re.findall(r"```bash\n(.*?)```", EXTENDING, re.S) for line in b.splitlines()]
+    trains = 0
+    for line in lines:
+        if line.startswith("printf "):
+            subprocess.run(["bash", "-c", line], check=True)
+        elif line.startswith(".venv/bin/python -m d2ac_jax.train"):
+            args = shlex.split(line)[3:]
+            rc = main(args + ([] if "--dry-run" in args else ["--dry-run"]))
+            out = capsys.readouterr()
+            assert rc == 0, (line, out.err)
+            assert "# SDR window" in out.out
+            trains += 1
+    assert trains == 2

@@ -124,3 +124,12 @@ def test_dry_run_shows_the_cpu_layout(monkeypatch, capsys, tmp_path):
     assert (shown["num_envs"], shown["updates_per_step"], shown["total_steps"]) == (16, 1, 100_000)
     assert "iterations of 16 env steps and 1 updates" in out
     assert sum(line.startswith("note: the devices are CPUs") for line in err.splitlines()) == 1
+
+
+def test_the_note_says_which_limit_the_layout_is_over(on):
+    """A GPU config is "GPU-sized"; an env without a config (the defaults' 20 envs) is only too long."""
+    _, err = on(["--env", "reacher"])
+    assert "the config's layout is GPU-sized (4096 envs x 204 updates per vector step, over 256 envs;" in err
+    _, err = on(["--env", "point"])  # no configs/point.yaml: TrainConfig's defaults
+    assert "GPU-sized" not in err and "20 envs" not in err
+    assert "the default layout is too long for a CPU (20,000,000 env steps per seed, over 2,000,000)" in err

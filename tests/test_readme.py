@@ -16,6 +16,7 @@ import pytest
 from d2ac_jax import plot as plot_cli
 from d2ac_jax import train as train_cli
 
+PY = ".venv/bin/python"  # what README's and USAGE's commands run: a bare python may be another interpreter
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 README = open(os.path.join(ROOT, "README.md")).read()
 USAGE = open(os.path.join(ROOT, "docs", "USAGE.md")).read()  # the reference the README points to
@@ -53,6 +54,18 @@ def test_readme_lists_the_two_commands():
     assert "make train" in README and "make test" in README
 
 
+def test_commands_name_the_venv_python():
+    """No command starts with a bare ``python``: outside the venv that is another interpreter, without JAX."""
+    for block in blocks("bash") + blocks("bash", USAGE):
+        for line in block.splitlines():
+            assert not re.match(r"\s*python3? ", line), line
+    assert "source .venv/bin/activate" in README
+
+
+def test_tensorboard_suggestion_says_how_to_install_it():
+    assert "--logdir RUN_DIR/tb" in USAGE and ".venv/bin/pip install tensorboard" in USAGE
+
+
 def test_python_example_runs_as_written():
     (code,) = blocks("python")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
@@ -62,7 +75,7 @@ def test_python_example_runs_as_written():
 
 
 def test_train_commands_validate(tiny_runs, capsys):
-    cmds = commands("python -m d2ac_jax.train")
+    cmds = commands(PY + " -m d2ac_jax.train")
     assert len(cmds) >= 3
     for args in cmds:
         args = [tiny_runs[0] if a == "runs/RUN_DIR" else a for a in args]
@@ -73,7 +86,7 @@ def test_train_commands_validate(tiny_runs, capsys):
 
 
 def test_resume_command_continues_a_run(tiny_runs):
-    (args,) = [a for a in commands("python -m d2ac_jax.train") if "--resume" in a]
+    (args,) = [a for a in commands(PY + " -m d2ac_jax.train") if "--resume" in a]
     args = [tiny_runs[0] if a == "runs/RUN_DIR" else a for a in args]
     summary = os.path.join(tiny_runs[0], "summary.json")
     with open(summary) as f:
@@ -86,7 +99,7 @@ def test_resume_command_continues_a_run(tiny_runs):
 
 
 def test_plot_command(tiny_runs, tmp_path):
-    (args,) = commands("python -m d2ac_jax.plot")
+    (args,) = commands(PY + " -m d2ac_jax.plot")
     out = str(tmp_path / "curves.png")
     args = [{"runs/RUN_A": tiny_runs[0], "runs/RUN_B": tiny_runs[1], "curves.png": out}.get(a, a) for a in args]
     assert plot_cli.main(args) == 0
@@ -99,7 +112,7 @@ def test_paper_table_command_parses(tmp_path):
     sys.path.insert(0, os.path.join(ROOT, "experiments"))
     import paper_table
 
-    (args,) = commands("python experiments/paper_table.py")
+    (args,) = commands(PY + " experiments/paper_table.py")
     out = str(tmp_path / "paper")
     args = [out if a == "results/paper" else a for a in args]
     assert paper_table.main(args + ["--table-only"]) == 3  # 3: runs left (none has run here)
