@@ -93,7 +93,9 @@ def _flag_values(args) -> dict:
         raise UsageError("--delay and --obs-delay disagree; give one of them")
     if args.delays and obs_delay is not None:
         raise UsageError("--delays trains several observation delays side by side; give it or --delay, not both")
-    env = None if args.env is None else _absolute_env(args.env)  # a factory file, absolute: resumable anywhere
+    from d2ac_jax.envs.registry import absolute_env_spec
+
+    env = None if args.env is None else absolute_env_spec(args.env)  # a factory file's path: resumable anywhere
     mapping = {"env": env, "algo": args.algo, "obs_delay": obs_delay, "action_delay": args.action_delay,
                "num_seeds": args.seeds, "seed": args.seed, "total_steps": args.total_steps,
                "num_envs": args.num_envs, "eval_every": args.eval_every, "checkpoint_every": args.checkpoint_every,
@@ -101,21 +103,15 @@ def _flag_values(args) -> dict:
     return {k: v for k, v in mapping.items() if v is not None}
 
 
-def _absolute_env(env: str) -> str:
-    from d2ac_jax.envs.registry import absolute_env_spec
-
-    return absolute_env_spec(env)
-
-
 def check_env(cfg) -> None:
-    """Loads a factory spec's env (import, call, sizes) before anything compiles; UsageError in one line."""
-    from d2ac_jax.envs.registry import EnvSpecError, is_factory_spec, load_env
+    """Loads a factory spec's env (import, call, sizes) before anything is written or compiled.
+
+    Raises ``EnvSpecError`` (a ConfigError: one ``error:`` line, exit 2) if it cannot.
+    """
+    from d2ac_jax.envs.registry import is_factory_spec, load_env
 
     if is_factory_spec(cfg.env):
-        try:
-            load_env(cfg.env)
-        except EnvSpecError as e:
-            raise UsageError(str(e)) from None
+        load_env(cfg.env)  # cached: the run's make_train gets this very env
 
 
 def resolve_config(args):

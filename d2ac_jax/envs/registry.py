@@ -22,6 +22,7 @@ from brax import envs as brax_envs
 from brax.envs.base import Env
 from brax.envs.wrappers.training import EpisodeWrapper
 
+from d2ac_jax.config import ConfigError
 from d2ac_jax.envs.delayed import DelayedEnv
 from d2ac_jax.envs.pendulum import PendulumEnv
 from d2ac_jax.envs.toy import CounterEnv, PointEnv
@@ -39,8 +40,12 @@ BACKENDS = ("mjx", "generalized", "positional", "spring")
 SPEC_FORMS = "FILE.py:FACTORY or package.module:FACTORY"
 
 
-class EnvSpecError(ValueError):
-    """An env name or factory spec that cannot give an env; its message is one line."""
+class EnvSpecError(ConfigError):
+    """An env name or factory spec that cannot give an env; its message is one line.
+
+    A ConfigError (the config's ``env`` key), so every command line that reports bad config
+    in one ``error:`` line (train, render) reports this one too.
+    """
 
 
 def is_factory_spec(name: str) -> bool:
