@@ -1,4 +1,4 @@
-# `make train`: a short job that learns on a 2-core CPU: 35 s as a whole process on 2 idle
+# `make train`: a short job that learns on a 2-core CPU: 35-36 s as a whole process on 2 idle
 # cores of an AMD EPYC (JAX 0.11.2, 2026-12-24; more on shared cores), the eval return of
 # its 2 seeds going from about -54 (random) to about -9.
 # The point env (d2ac_jax/envs/toy.py) with the official gamma observation delay.

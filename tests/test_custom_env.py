@@ -203,3 +203,34 @@ def test_extending_commands_validate(rail_dir, monkeypatch, capsys):
             assert "# SDR window" in out.out
             trains += 1
     assert trains == 2
+
+
+def test_progress_bar_fits_80_columns_in_a_run(cli_run, cache_dir, tmp_path, monkeypatch):
+    """The run's own bar, on a terminal of COLUMNS=80 (the CLI run's config again: its program is cached)."""
+    import io
+
+    from rich.console import Console
+
+    from d2ac_jax.train import train
+
+    monkeypatch.setenv("COLUMNS", "80")
+    buf = io.StringIO()
+    console = Console(file=buf, force_terminal=True, color_system=None, soft_wrap=True)
+    cfg = config_lib.load_yaml(os.path.join(cli_run[0], "config.yaml"))
+    assert train(cfg, str(tmp_path / "run"), tensorboard=False, console=console) == 0
+    shown = re.sub(r"\x1b\[[0-9;?]*[a-zA-Z]", "", buf.getvalue())
+    # (another test may have resumed that run to a longer total: its config.yaml says which)
+    bars = [line for frame in shown.split("\r") for line in frame.splitlines() if f"/{cfg.total_steps} " in line]
+    assert bars, shown[-2000:]
+    assert all(len(line) <= 80 for line in bars), [line for line in bars if len(line) > 80]
+    # The last frame: a bar of at least MIN_BAR cells, the counts and the eval return.
+    assert re.search(rf"[━╸]{{10,}} +{cfg.total_steps}/{cfg.total_steps} ", bars[-1]) and "eval -" in bars[-1], bars[-1]
+
+
+def test_eval_summary_of_one_seed_has_no_sem():
+    from d2ac_jax.train import _eval_summary
+
+    one = _eval_summary([-12.25], [{"seed": 0}])
+    assert one["text"] == "-12.2" and one["mean"] == -12.25 and one["sem"] is None
+    two = _eval_summary([-1.0, -3.0], [{"seed": 0}, {"seed": 1}])
+    assert two["text"] == "-2.0 ± 1.0" and two["sem"] == pytest.approx(1.0)
