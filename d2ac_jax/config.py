@@ -121,7 +121,8 @@ class LearnerConfig:
     # observations): "float32", or "bfloat16" to halve its activation traffic. A speed knob
     # that changes the targets' rounding (about 3 significant digits); parameters stay float32.
     target_dtype: str = "float32"
-    sdr_law: str = "send"
+    # hindsight, not the paper's send: 2950 against 1431 on the front door at 1e6 updates (docs/SDR_LAW.md)
+    sdr_law: str = "hindsight"
     sdr_unapplied: str = "fallback"
     sdr_return: str = "single"
     sdr_input: str = "obs"

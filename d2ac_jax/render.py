@@ -62,7 +62,7 @@ def load_run(run_dir: str, step: int | None = None):
     """
     from d2ac_jax import config as config_lib
     from d2ac_jax.checkpoint import Checkpointer
-    from d2ac_jax.envs.registry import TOY_ENVS
+    from d2ac_jax.envs.registry import renderable
     from d2ac_jax.sweep import make_sweep
     from d2ac_jax.train import Schedule, latest_checkpoint
     from d2ac_jax.trainer import make_train
@@ -73,10 +73,10 @@ def load_run(run_dir: str, step: int | None = None):
     if not os.path.isfile(path):
         raise RenderError(f"{run_dir}: no config.yaml there; is it a d2ac-jax run directory?")
     cfg = config_lib.load_yaml(path)
-    if cfg.env in TOY_ENVS and not hasattr(TOY_ENVS[cfg.env], "view"):
-        raise RenderError(f"{run_dir}: env {cfg.env!r} is pure JAX with no MuJoCo system for brax's viewer to "
-                          f"draw; render runs of the MuJoCo envs (hopper, walker2d, ant, humanoid, reacher, "
-                          f"halfcheetah) or pendulum")
+    if not renderable(cfg.env):
+        raise RenderError(f"{run_dir}: env {cfg.env!r} has no brax System (env.sys) or view() for brax's viewer "
+                          f"to draw; render runs of the MuJoCo envs (hopper, walker2d, ant, humanoid, reacher, "
+                          f"halfcheetah), pendulum, or an env of your own that has one")
     latest = latest_checkpoint(run_dir)
     if latest is None:
         raise RenderError(f"{run_dir}: no checkpoint to restore (the run stopped before its first)")

@@ -48,7 +48,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from d2ac_jax.config import ALGORITHMS  # the one list of algorithms (docs/EXTENDING.md adds one there)
+    from d2ac_jax.config import ALGORITHMS, PAPER_SDR  # the one list of algorithms (docs/EXTENDING.md adds one there)
 
     p = _Parser(
         prog=f"{python_command()} -m d2ac_jax.train",
@@ -71,6 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-envs", type=int, help="parallel environments per seed")
     p.add_argument("--config", help="YAML file of config keys (default: configs/<env>.yaml when it exists)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+    p.add_argument("--paper", action="store_true",
+                   help="the paper's D2AC target and inputs ("
+                        + ", ".join(f"{k}={v}" for k, v in PAPER_SDR.items()) + "); --set still wins")
     p.add_argument("--out", help="run directory (default: runs/<env>_<algo>_<delay>_<time>)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
     p.add_argument("--eval-every", type=int,
@@ -100,6 +103,10 @@ def _flag_values(args) -> dict:
                "num_seeds": args.seeds, "seed": args.seed, "total_steps": args.total_steps,
                "num_envs": args.num_envs, "eval_every": args.eval_every, "checkpoint_every": args.checkpoint_every,
                "delay_sweep": tuple(d.strip() for d in args.delays.split(",") if d.strip()) if args.delays else None}
+    if args.paper:
+        from d2ac_jax.config import PAPER_SDR
+
+        mapping.update(PAPER_SDR)
     return {k: v for k, v in mapping.items() if v is not None}
 
 

@@ -231,3 +231,17 @@ def test_config_credit_and_in_flight():
     with pytest.raises(ConfigError, match="sac has no SDR target"):
         cfg.replace(algo="sac")
     assert PAPER_SDR["sdr_input"] == "obs" and PAPER_SDR["sdr_return"] == "single"
+
+
+def test_paper_flag_sets_the_papers_target_and_set_still_wins():
+    from d2ac_jax import train
+
+    def resolved(*argv):
+        return train.resolve_config(train.build_parser().parse_args(["--env", "counter", "--delay", "uniform", *argv]))
+
+    default = resolved()
+    assert default.sdr_law == "hindsight" and default.sdr_return == "single"
+    paper = resolved("--paper")
+    assert {k: getattr(paper, k) for k in PAPER_SDR} == PAPER_SDR
+    assert resolved("--paper", "--set", "sdr_law=arrival").sdr_law == "arrival"
+    assert resolved("--algo", "sac", "--paper").algo == "sac"  # inert keys: accepted for every algorithm

@@ -136,6 +136,36 @@ def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, sdr_d
         assert rows and _table_after(section.split("Walker2d, the same budget", 1)[1], header) == rows
 
 
+TARGET_SCREEN = os.path.join(ROOT, "results", "target_screen")
+
+
+@pytest.mark.parametrize("updates", [None, 122400])
+def test_target_screen_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_docs, updates):
+    """``sdr_law_study.py --table-only`` with results/target_screen/references.txt writes the
+    committed RESULTS.md (RESULTS_122400.md at that budget), and docs/SDR_LAW.md holds its rows."""
+    import sdr_law_study
+
+    out = tmp_path / "target_screen"
+    shutil.copytree(TARGET_SCREEN, out)
+    with open(os.path.join(TARGET_SCREEN, "references.txt")) as f:
+        pairs = [line.strip().split("=", 1) for line in f if line.strip()]
+    # Absolute directories, so the copy reads the same runs.
+    references = [a for label, d in pairs for a in ("--reference", f"{label}={os.path.join(ROOT, d)}")]
+    budget = [] if updates is None else ["--updates", str(updates)]
+    sdr_law_study.main(["--out", str(out), "--envs", "hopper,walker2d", "--variants", "send/fallback",
+                        "--table-only", *references, *budget])
+    name = "RESULTS.md" if updates is None else f"RESULTS_{updates}.md"
+    generated = (out / name).read_text().splitlines()
+    with open(os.path.join(TARGET_SCREEN, name)) as f:
+        committed = f.read().splitlines()
+    assert [l for l in generated if not l.startswith("Reference")] == \
+        [l for l in committed if not l.startswith("Reference")]
+    section = sdr_docs.split("## Crediting each action its own reward", 1)[1].split("\n## ", 1)[0]
+    hopper = "\n".join(generated).split("### walker2d")[0]
+    rows = _table_after(hopper, "| variant (law/unapplied[/return][/layout][/tag]) |")
+    assert len(rows) == 6 and all(row in section for row in rows)
+
+
 def test_cpu_sweep_table_in_usage_is_what_the_runs_give(tmp_path):
     """``cpu_sweep.py --table-only`` on a copy of results/cpu_sweep writes the committed
     RESULTS.md, and docs/USAGE.md holds its rows."""
