@@ -10,7 +10,7 @@ from brax.envs.wrappers.training import EpisodeWrapper
 
 from d2ac_jax import delays
 from d2ac_jax.agents import make_agent, make_update
-from d2ac_jax.config import AgentConfig, TrainConfig
+from d2ac_jax.config import PAPER_SDR, AgentConfig, TrainConfig
 from d2ac_jax.envs import CounterEnv, DelayedEnv, TrainingEnv
 from d2ac_jax.trainer import make_train
 
@@ -121,7 +121,8 @@ def test_training_episode_metrics_on_the_counter_env():
 
 
 def agent_config(algo, **kw):
-    return AgentConfig(obs_size=OBS, action_size=ACT, algo=algo, hidden=HIDDEN, **kw)
+    """The learner with the paper's SDR target (the pmf mixture these tests compute by hand)."""
+    return AgentConfig(obs_size=OBS, action_size=ACT, algo=algo, hidden=HIDDEN, **{**PAPER_SDR, **kw})
 
 
 @functools.cache

@@ -80,7 +80,8 @@ def test_bpql_rounds_a_small_mean_delay_to_no_history(tmp_path):
 
 @pytest.mark.parametrize("obs_delay,action_delay", [("constant:3", "none"), ("gamma", "constant:1")])
 def test_buffer_fields(obs_delay, action_delay):
-    """Only the augmented algorithms store ``history`` ([rows, envs, M, act]); M matches the env's."""
+    """Only the augmented algorithms store ``history`` ([rows, envs, M, act]); M matches the env's.
+    The SDR ones store the stamps their default (hindsight) target reads."""
     m, _ = joint_stats(obs_delay, action_delay)
     for algo in ALGORITHMS:
         cfg = small_config(algo=algo, obs_delay=obs_delay, action_delay=action_delay)
@@ -91,6 +92,8 @@ def test_buffer_fields(obs_delay, action_delay):
         if algo in ("sac_aug", "bpql"):
             assert set(data) == base | {"history"}, algo
             assert data["history"].shape == (cfg.buffer_rows, cfg.num_envs, m, 2), algo
+        elif ALGORITHMS[algo].sdr:
+            assert set(data) == base | {"action_lag"}, algo
         else:
             assert set(data) == base, algo
 

@@ -197,7 +197,7 @@ def test_bpql_sweep_evaluates_on_each_runs_own_history(delayed):
     np.testing.assert_array_equal(np.asarray(trainer.delay_table.history_used), [2, 7])
     seen = []
 
-    def spy(policy_params, obs, history=None):
+    def spy(policy_params, obs, history=None, in_flight=None):
         jax.debug.callback(lambda h: seen.append(np.asarray(h)), history)
         return jnp.full((obs.shape[0], trainer.env.action_size), 0.5)
 

@@ -25,7 +25,7 @@ def _batch(window: int):
 def _updates(schedule: str, n: int):
     """The states before and after each of ``n`` d2ac updates on one fixed batch."""
     config = AgentConfig(obs_size=OBS, action_size=ACT, algo="d2ac", hidden=(8,), lr_schedule=schedule,
-                         schedule_updates=T, critic_lr=1e-2, policy_lr=1e-2)
+                         schedule_updates=T, critic_lr=1e-2, policy_lr=1e-2, sdr_law="send")
     pmf = jnp.asarray(delays.get("gamma").pmf, jnp.float32)
     batch = _batch(len(pmf))
     update = jax.jit(make_update(config))
@@ -57,7 +57,7 @@ def test_step_k_moves_by_the_rate_one_minus_k_over_its_span(runs, part, steps):
     # schedule's count set to k, every parameter must move by lr * (1 - k / span): the critic's
     # span is the run's T updates, the policy's T / policy_delay of its own steps.
     config = AgentConfig(obs_size=OBS, action_size=ACT, algo="d2ac", hidden=(8,), lr_schedule="linear",
-                         schedule_updates=T, critic_lr=1e-2, policy_lr=1e-2)
+                         schedule_updates=T, critic_lr=1e-2, policy_lr=1e-2, sdr_law="send")
     agent = make_agent(config)
     fresh = runs["linear"][0]
     batch = _batch(fresh.pmf.shape[0])

@@ -67,7 +67,7 @@ def test_pure_jax_envs_are_refused(tmp_path, capsys, env):
 
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(TrainConfig(env=env).to_dict()))
     assert render.main([str(tmp_path)]) == 2
-    assert "no MuJoCo system" in _one_error_line(capsys.readouterr().err)
+    assert "has no brax System" in _one_error_line(capsys.readouterr().err)
 
 
 @pytest.fixture(scope="module")

@@ -160,7 +160,8 @@ OBS, ACT, W = 3, 2, 4
 @pytest.fixture(scope="module")
 def critic_steps():
     def build(unapplied):
-        config = AgentConfig(obs_size=OBS, action_size=ACT, algo="d2ac", hidden=(8,), sdr_unapplied=unapplied)
+        config = AgentConfig(obs_size=OBS, action_size=ACT, algo="d2ac", hidden=(8,), sdr_unapplied=unapplied,
+                             sdr_law="send")
         agent = make_agent(config)
         state = agent.init(jax.random.PRNGKey(0), jnp.asarray([0.0, 0.0, 0.5, 0.5]))
         return state, jax.jit(agent.critic_step)
@@ -215,6 +216,6 @@ def test_config_laws():
             cfg.replace(**{key: bad})
     for algo in ("sac", "dsac", "sac_aug", "bpql"):  # no SDR target to change
         assert cfg.replace(algo=algo, sdr_law="send").algo == algo  # as their config.yaml files record it
-        for key, value in (("sdr_law", "hindsight"), ("sdr_unapplied", "drop")):
+        for key, value in (("sdr_law", "arrival"), ("sdr_unapplied", "drop")):
             with pytest.raises(ConfigError, match=f"{algo} has no SDR target"):
                 cfg.replace(**{"algo": algo, "sdr_law": "send", key: value})

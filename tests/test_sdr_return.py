@@ -96,7 +96,8 @@ def test_critic_target_under_nstep_with_gamma_zero_is_the_first_reward():
              "episode_end": f(ends), "next_obs": f(rng.normal(size=(b, W, OBS)))}
     targets = {}
     for ret in ("nstep", "single"):
-        config = AgentConfig(obs_size=OBS, action_size=ACT, algo="d2ac", hidden=(8,), gamma=0.0, sdr_return=ret)
+        config = AgentConfig(obs_size=OBS, action_size=ACT, algo="d2ac", hidden=(8,), gamma=0.0, sdr_return=ret,
+                             sdr_law="send")
         agent = make_agent(config)
         state = agent.init(jax.random.PRNGKey(0), jnp.asarray([0.1, 0.2, 0.3, 0.4]))
         targets[ret] = float(jax.jit(agent.critic_step)(state, batch, jax.random.PRNGKey(1))[1]["target_mean"])
