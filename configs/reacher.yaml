@@ -3,9 +3,13 @@
 # 1e6 iterations x sample_batch_size 20; here spread over 4096 parallel envs
 # with 204 updates per vector step (20.08 env steps per update) so one GPU runs
 # it in minutes: a vector step costs about the same at 2560 and 4096 envs
-# (docs/BENCHMARKS.md, paper-scale run). On a CPU,
+# (docs/BENCHMARKS.md, paper-scale run, hopper). On a CPU,
 # lower num_envs/updates_per_step together (e.g. --num-envs 20 --set updates_per_step=1),
 # and log_every with them (e.g. --set log_every=4000): it is the chunk the total rounds up to.
+# Layout copied from hopper, unmeasured on reacher: the timings above (docs/BENCHMARKS.md,
+# bench_env.py) are hopper's; none of reacher has been taken (issue #59). The learner keys
+# are hopper's, one set for all tasks (tests/test_paper_table.py checks they match).
+# episode_length 50: Gymnasium Reacher-v4's time limit (the paper's task; hopper's is 1000).
 env: reacher
 algo: d2ac
 obs_delay: none

@@ -8,6 +8,9 @@ For each batch size, both envs are stepped inside one jitted ``lax.scan`` of
 * delayed: ``d2ac_jax.envs.make_env(name, obs_delay=..., action_delay=...)``
   (``DelayedEnv`` under vmap with its own auto-reset).
 
+``--episode-length`` defaults to the env's ``configs/<env>.yaml`` (reacher: 50 steps, the
+others 1000), so that auto-resets come as often as in training.
+
 Compilation (lower + compile) is timed separately; one warm-up call runs before
 the timed calls, each ended by ``block_until_ready``; the median over
 ``--repeats`` calls is reported. ``steps/s`` counts env steps summed over the
@@ -16,6 +19,7 @@ batch (``num_envs * steps / seconds``); overhead is ``t_delayed / t_raw - 1``.
 Examples::
 
     python experiments/bench_env.py --quick                      # CPU smoke run (make bench)
+    python experiments/bench_env.py --env reacher --quick        # or ant, humanoid, walker2d, halfcheetah
     python experiments/bench_env.py --num-envs 1,128,2048 --steps 1000 --obs-delay uniform \\
         --out results/bench_env.md --json results/bench_env.json
 """
@@ -36,6 +40,9 @@ from brax.envs.wrappers import training as brax_training
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 from d2ac_jax.envs import make_env  # noqa: E402
+from d2ac_jax.envs.registry import MUJOCO_ENVS  # noqa: E402
+
+CONFIGS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "configs")
 
 QUICK_NUM_ENVS = "1,128"
 QUICK_STEPS = 25
@@ -45,14 +52,16 @@ QUICK_REPEATS = 2
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--env", default="hopper", help="brax env name (default hopper)")
+    p.add_argument("--env", default="hopper",
+                   help=f"brax MuJoCo env, one of {', '.join(MUJOCO_ENVS)} (default hopper)")
     p.add_argument("--backend", default="mjx", help="brax physics backend (default mjx)")
     p.add_argument("--num-envs", default="1,128,2048", help="comma-separated batch sizes")
     p.add_argument("--steps", type=int, default=1000, help="env steps per jitted scan")
     p.add_argument("--repeats", type=int, default=3, help="timed calls per size (median reported)")
     p.add_argument("--obs-delay", default="uniform", help="observation delay spec (d2ac_jax.delays.get)")
     p.add_argument("--action-delay", default="none", help="action delay spec")
-    p.add_argument("--episode-length", type=int, default=1000)
+    p.add_argument("--episode-length", type=int,
+                   help="time limit in env steps (default: configs/<env>.yaml's, else 1000)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quick", action="store_true",
                    help=f"CPU smoke run: --num-envs {QUICK_NUM_ENVS} --steps {QUICK_STEPS} "
@@ -60,6 +69,12 @@ def parse_args(argv=None):
     p.add_argument("--out", help="write the markdown table to this file")
     p.add_argument("--json", help="write the results as JSON to this file")
     args = p.parse_args(argv)
+    if args.env not in MUJOCO_ENVS:  # the raw side is brax's own env of that name: MuJoCo ones only
+        p.error(f"--env: {args.env!r} is not a brax MuJoCo env; choose one of {', '.join(MUJOCO_ENVS)}")
+    if args.episode_length is None:
+        args.episode_length = default_episode_length(args.env)
+    if args.episode_length < 1:
+        p.error("--episode-length must be >= 1")
     if args.quick:
         args.num_envs, args.steps, args.repeats = QUICK_NUM_ENVS, QUICK_STEPS, QUICK_REPEATS
     try:
@@ -71,6 +86,17 @@ def parse_args(argv=None):
     if args.steps < 1 or args.repeats < 1:
         p.error("--steps and --repeats must be >= 1")
     return args
+
+
+def default_episode_length(env: str) -> int:
+    """``episode_length`` of ``configs/<env>.yaml`` (what training uses), else 1000."""
+    import yaml
+
+    path = os.path.join(CONFIGS, f"{env}.yaml")
+    if not os.path.exists(path):
+        return 1000
+    with open(path) as f:
+        return int((yaml.safe_load(f) or {}).get("episode_length", 1000))
 
 
 def raw_env(name, backend, episode_length, num_envs):
@@ -142,7 +168,8 @@ def measure(env, backend, obs_delay, action_delay, episode_length, num_envs, ste
     raw_c, raw_t, _ = time_env(raw_state, raw.step, act, num_envs, steps, repeats)
     del raw_state
     del_c, del_t, _ = time_env(delayed_state, delayed.step, act, num_envs, steps, repeats)
-    return dict(env=env, backend=backend, obs_delay=obs_delay, action_delay=action_delay, num_envs=num_envs,
+    return dict(env=env, backend=backend, episode_length=episode_length, obs_delay=obs_delay,
+                action_delay=action_delay, num_envs=num_envs,
                 steps=steps, repeats=repeats, raw_s=raw_t, delayed_s=del_t,
                 raw_steps_per_s=num_envs * steps / raw_t, delayed_steps_per_s=num_envs * steps / del_t,
                 overhead_pct=100.0 * (del_t / raw_t - 1.0), raw_compile_s=raw_c, delayed_compile_s=del_c)
@@ -153,8 +180,8 @@ def main(argv=None):
     device = jax.devices()[0]
     meta = dict(device=f"{device.platform}:{device.device_kind}", jax=jax.__version__,
                 matmul_precision=str(jax.config.jax_default_matmul_precision))
-    print(f"# env {args.env} ({args.backend}), obs delay {args.obs_delay}, action delay "
-          f"{args.action_delay}, {args.steps} steps/scan, median of {args.repeats}", flush=True)
+    print(f"# env {args.env} ({args.backend}, episodes of {args.episode_length} steps), obs delay {args.obs_delay}, "
+          f"action delay {args.action_delay}, {args.steps} steps/scan, median of {args.repeats}", flush=True)
     print(HEADER)
     print(RULE, flush=True)
     results = []
@@ -166,7 +193,8 @@ def main(argv=None):
     if args.out:
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
         with open(args.out, "w") as f:
-            f.write(f"Env steps/s, `{' '.join(sys.argv[1:]) or '(defaults)'}`: raw brax "
+            f.write(f"Env steps/s, `{' '.join(sys.argv[1:]) or '(defaults)'}` ({args.env}, episodes of "
+                    f"{args.episode_length} steps): raw brax "
                     f"(Episode+Vmap+AutoReset, {args.backend}) vs d2ac_jax make_env; one jitted "
                     f"lax.scan of {args.steps} steps, zero actions, median of {args.repeats} timed calls "
                     f"after a warm-up; compile time separate.\n\n")
