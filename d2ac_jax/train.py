@@ -84,6 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "this much wall time; checked after each chunk, so start-up and the first chunk "
                         "always run")
     p.add_argument("--no-tensorboard", action="store_true", help="skip TensorBoard event files")
+    p.add_argument("--compile-cache", metavar="DIR",
+                   help="JAX's persistent compilation cache, so that a later run of the same programs skips "
+                        "compiling them (default: JAX_COMPILATION_CACHE_DIR if set, else "
+                        "$XDG_CACHE_HOME/d2ac_jax/xla or ~/.cache/d2ac_jax/xla); 'none' turns it off")
     p.add_argument("--dry-run", action="store_true",
                    help="validate everything, print the resolved config and the schedule, train nothing")
     return p
@@ -869,9 +873,11 @@ def main(argv=None, keep_signal_handlers: bool = False) -> int:
             check_run_dir(out_dir, bool(args.resume), latest_checkpoint(out_dir))
             return dry_run(cfg, out_dir)
         prepare_out_dir(out_dir)  # before anything compiles
+        from d2ac_jax.compile_cache import persistent_cache
+
         # The handlers are in place before anything compiles, so a signal that comes during
         # set-up also stops cleanly (with a checkpoint) after the first chunk.
-        with _StopFlag(restore=not keep_signal_handlers) as stop:
+        with persistent_cache(args.compile_cache), _StopFlag(restore=not keep_signal_handlers) as stop:
             return train(cfg, out_dir, resume=bool(args.resume), time_limit=args.time_limit,
                          tensorboard=not args.no_tensorboard, stop=stop)
     except (UsageError, ConfigError, CheckpointError) as e:

@@ -34,7 +34,6 @@ import functools
 import json
 import os
 import sys
-import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -75,19 +74,25 @@ def done_seeds(rows: list[dict], last_step: int) -> set[int]:
     return {r["seed"] for r in rows if r["env_steps"] == last_step}
 
 
-def train_seed(s: dict, seed: int, log_path: str, compile_cache: str = "") -> None:
+def train_seed(s: dict, seed: int, log_path: str, compile_cache: str | None = None) -> None:
     """Trains one seed, appending its evaluations to ``log_path`` as brax calls back; compiles go
-    through the persistent XLA cache in ``compile_cache`` when one is named."""
+    through the persistent XLA cache as the trainer's ``--compile-cache`` does (``compile_cache``:
+    a directory, ``none``, or None for the trainer's default)."""
     import brax_compat
+
+    from d2ac_jax.compile_cache import persistent_cache
+
+    brax_compat.install()
+    with persistent_cache(compile_cache):
+        _train_seed(s, seed, log_path)
+
+
+def _train_seed(s: dict, seed: int, log_path: str) -> None:
     import flax.linen as nn
-    import jax
     from brax import envs as brax_envs
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as brax_sac
 
-    brax_compat.install()
-    if compile_cache:
-        jax.config.update("jax_compilation_cache_dir", compile_cache)
     env = brax_envs.get_environment(s["env"], backend=s["backend"])
     t0 = time.perf_counter()
     prefill = prefill_steps(s)
@@ -124,8 +129,9 @@ def main(argv=None) -> int:
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--no-normalize", action="store_true", help="raw observations (brax's own default)")
     p.add_argument("--time-limit", type=float, help="seconds: start no seed that would end after them")
-    p.add_argument("--compile-cache", default=os.path.join(tempfile.gettempdir(), "brax_sac_curve_xla"),
-                   help="persistent XLA cache directory ('' for none): later seeds and calls skip most compiles")
+    p.add_argument("--compile-cache", metavar="DIR",
+                   help="persistent XLA cache directory, as the trainer's (default: JAX_COMPILATION_CACHE_DIR, "
+                        "else ~/.cache/d2ac_jax/xla; 'none' for none): later seeds and calls skip most compiles")
     p.add_argument("--quick", action="store_true", help="CPU smoke sizes (in place of the layout, budget and --evals)")
     args = p.parse_args(argv)
     if args.seeds < 1 or args.num_envs < 1 or args.updates_per_step < 1 or args.evals < 2:
