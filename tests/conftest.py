@@ -12,6 +12,16 @@ if (os.environ.get("D2AC_TEST_XLA_OPT", "0") != "default"
         and "--xla_backend_optimization_level" not in XLA_FLAGS_AS_FOUND):
     os.environ["XLA_FLAGS"] = f"{XLA_FLAGS_AS_FOUND} --xla_backend_optimization_level=0".strip()
 
+# The trainer keeps JAX's compilation cache (d2ac_jax/compile_cache.py), by default in the user's
+# home: the suite's runs, in-process and in subprocesses, keep theirs in one temporary directory.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    import atexit
+    import shutil
+    import tempfile
+
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="d2ac_test_xla_")
+    atexit.register(shutil.rmtree, os.environ["JAX_COMPILATION_CACHE_DIR"], True)  # the process that made it
+
 import pytest
 
 

@@ -112,10 +112,18 @@ def test_paper_table_command_parses(tmp_path):
     sys.path.insert(0, os.path.join(ROOT, "experiments"))
     import paper_table
 
-    (args,) = commands(PY + " experiments/paper_table.py")
+    first, *others = commands(PY + " experiments/paper_table.py")
     out = str(tmp_path / "paper")
-    args = [out if a == "results/paper" else a for a in args]
+    here = lambda a: [out if x == "results/paper" else x for x in a]  # noqa: E731
+    args = here(first)
     assert paper_table.main(args + ["--table-only"]) == 3  # 3: runs left (none has run here)
     text = open(os.path.join(out, "RESULTS.md")).read()
     assert "Not all runs have finished" in text and "| hopper_d2ac | not run |" in text
     assert "| Uniform | State Aug-MLP |" in text and "2827.3 ± 235.9" in text  # paper's hopper D2AC, uniform
+    # The others parse too: training ones as dry runs (they print what they would run), tables as they are.
+    assert others
+    for other in others:
+        table = "--table-only" in other
+        rest = [a for a in here(other) if a != "--dry-run" and not (table and a == "--table-only")]
+        want = 3 if table else 0
+        assert paper_table.main(rest + (["--table-only"] if table else ["--dry-run"])) == want, other

@@ -257,7 +257,7 @@ def make_agent(config: AgentConfig) -> Agent:
             next_return = jnp.min(next_mean, axis=0)
         return next_return - alpha * next_log_prob
 
-    def row_inputs(state: AgentState, batch: Batch) -> tuple[jax.Array, jax.Array]:
+    def row_inputs(batch: Batch) -> tuple[jax.Array, jax.Array]:
         """The policy's and critic's inputs ``[B, ...]`` at index 0 of the windows."""
         history = batch["history"][:, 0] if augmented else None
         in_flight = batch["in_flight"][:, 0] if in_flight_input else None
@@ -269,7 +269,7 @@ def make_agent(config: AgentConfig) -> Agent:
     def next_row_inputs(state: AgentState, batch: Batch, rows: slice) -> tuple[jax.Array, jax.Array]:
         """The policy's and critic's inputs ``[B, R, ...]`` at the next observations of window rows ``rows``."""
         pick = lambda x: x[:, rows]  # noqa: E731
-        next_history = policy_in_flight = critic_in_flight = None
+        next_history = policy_in_flight = None
         if augmented:  # the history after sending `action`: shift in the action
             next_history = shift_history(pick(batch["history"]), pick(batch["action"]), state.history_used)
         if in_flight_input:  # every sent action the next observation does not reflect (at most the run's)
@@ -304,7 +304,7 @@ def make_agent(config: AgentConfig) -> Agent:
             target = jax.lax.stop_gradient(jnp.sum(weights * step_y, axis=1))
         # sdr_unapplied=drop: windows whose action's consequence cannot have arrived leave the loss.
         keep = arrived if config.sdr_unapplied == "drop" else None
-        critic_obs = row_inputs(state, batch)[1]
+        critic_obs = row_inputs(batch)[1]
 
         def loss_fn(params):
             mean, std = critic.apply(params, critic_obs, action)
@@ -324,7 +324,7 @@ def make_agent(config: AgentConfig) -> Agent:
 
     def _actor_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         alpha = jnp.exp(state.log_alpha)
-        policy_obs, critic_obs = row_inputs(state, batch)
+        policy_obs, critic_obs = row_inputs(batch)
         valid = None
         if spec.aligned_critic:  # a_t acts on the state seen d steps later
             d, valid = aligned_index(state, batch)
