@@ -52,6 +52,7 @@ def test_a_run_fills_the_named_cache(tmp_path):
     assert jax.config.jax_compilation_cache_dir == before  # the process's own setting is back
 
 
+@pytest.mark.slow  # 12 s on 2 cores; the named-cache test above covers the flag's parsing too
 def test_none_writes_no_cache(tmp_path, monkeypatch):
     """``none`` overrides both the default directory and one JAX was given (JAX_COMPILATION_CACHE_DIR)."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))

@@ -37,20 +37,26 @@ class ConstantEnv(ToyEnv):
         return state.replace(reward=jnp.ones(()))
 
 
-def rollout(env: TrainingEnv, steps: int, key=jax.random.PRNGKey(0)) -> dict:
-    """Rows ``[steps, N]`` of ``a_t = t + 1``, with the inner env's own record beside them."""
+def make_rollout(env: TrainingEnv, steps: int):
+    """``run(key, obs_pmf=None, action_pmf=None)``: rows ``[steps, N]`` of ``a_t = t + 1`` (compiled once
+    per env: padded pmfs pick the delays), with the inner env's observation after each step beside them."""
 
     @jax.jit
-    def run(key):
+    def run(key, obs_pmf, action_pmf):
         def body(s, _):
             action = (s.info["steps"] + 1).astype(jnp.float32)[:, None]
             nxt = env.step(s, action)
             row = transition_row(s, action, nxt, action_lag=True, in_flight=True, credit=True)
-            return nxt, {**row, "step": s.info["steps"], "age": s.info["obs_age"]}
+            return nxt, {**row, "step": s.info["steps"], "inner_obs": nxt.env.inner.obs}
 
-        return jax.lax.scan(body, env.reset(key), None, length=steps)[1]
+        return jax.lax.scan(body, env.reset(key, obs_pmf, action_pmf), None, length=steps)[1]
 
-    return jax.tree.map(np.asarray, run(key))
+    return lambda key=jax.random.PRNGKey(0), obs_pmf=None, action_pmf=None: jax.tree.map(
+        np.asarray, run(key, obs_pmf, action_pmf))
+
+
+def rollout(env: TrainingEnv, steps: int, key=jax.random.PRNGKey(0)) -> dict:
+    return make_rollout(env, steps)(key)
 
 
 def windows(rows: dict, window: int) -> tuple[np.ndarray, dict]:
@@ -60,13 +66,18 @@ def windows(rows: dict, window: int) -> tuple[np.ndarray, dict]:
     return starts, {k: v[idx] for k, v in rows.items()}
 
 
+@jax.jit
+def _credit(r, lag, inner_term, term, end, v, gamma):
+    one = lambda r, lag, inner_term, term, end, v: (  # noqa: E731
+        sdr.credit_target(r, lag, inner_term, term, end, v, gamma),
+        *sdr.credit_terms(r, lag, inner_term, term, end, gamma))
+    return jax.vmap(jax.vmap(one, in_axes=(1, 1, 1, 1, 1, 0)))(r, lag, inner_term, term, end, v)
+
+
 def credit(win: dict, next_value: np.ndarray, gamma: float) -> tuple[np.ndarray, ...]:
     """``(target, own, cut, applied)`` ``[S, N]`` of every window (next_value ``[S, N]``)."""
-    terms = jax.vmap(jax.vmap(lambda r, lag, inner_term, term, end, v: (
-        sdr.credit_target(r, lag, inner_term, term, end, v, gamma),
-        *sdr.credit_terms(r, lag, inner_term, term, end, gamma)), in_axes=(1, 1, 1, 1, 1, 0)))
-    out = terms(*(jnp.asarray(win[k]) for k in ("inner_reward", "applied_lag", "inner_terminal", "terminal",
-                                                 "episode_end")), jnp.asarray(next_value))
+    out = _credit(*(jnp.asarray(win[k]) for k in ("inner_reward", "applied_lag", "inner_terminal", "terminal",
+                                                   "episode_end")), jnp.asarray(next_value, jnp.float32), gamma)
     return tuple(np.asarray(x) for x in out)
 
 
@@ -77,12 +88,19 @@ def file_law(tmp_path_factory):
     return f"file:{path}"
 
 
+@pytest.fixture(scope="module")
+def constant_run():
+    """A constant-reward env with rings for every observation law below: one compiled rollout."""
+    env = TrainingEnv(DelayedEnv(EpisodeWrapper(ConstantEnv(), 10_000, 1), max_obs_delay=13, max_action_delay=0), 16)
+    return env, make_rollout(env, 42)
+
+
 @pytest.mark.parametrize("obs_delay", ["gamma", "uniform", "double_gaussian", "constant:5", "file"])
-def test_constant_reward_fixed_point_is_one_over_one_minus_gamma(obs_delay, file_law):
+def test_constant_reward_fixed_point_is_one_over_one_minus_gamma(obs_delay, file_law, constant_run):
     obs_delay = file_law if obs_delay == "file" else obs_delay
-    env = TrainingEnv(DelayedEnv(EpisodeWrapper(ConstantEnv(), 10_000, 1), obs_delay=obs_delay), 16)
-    window = env.env.total_delay.max_delay + 1
-    rows = rollout(env, 3 * window)
+    env, run = constant_run
+    window = delays.get(obs_delay).max_delay + 1
+    rows = run(jax.random.PRNGKey(0), *env.env.padded_pmfs(obs_delay, "none"))
     _, win = windows(rows, window)
     v = 1.0 / (1.0 - GAMMA)
     target, *_ = credit(win, np.full(win["reward"].shape[::2], v), GAMMA)
@@ -95,23 +113,23 @@ def test_constant_reward_fixed_point_is_one_over_one_minus_gamma(obs_delay, file
     assert np.max(np.abs(np.asarray(paper) - v)) > 0.5
 
 
-@pytest.mark.parametrize("obs_delay,action_delay", [("uniform", "none"), ("uniform", "gamma"), ("constant:5", "constant:2")])
-def test_each_reward_enters_the_target_of_the_action_that_earned_it_exactly_once(obs_delay, action_delay):
-    env = make_env("counter", obs_delay=obs_delay, action_delay=action_delay, episode_length=10_000, num_envs=64)
-    window = env.env.total_delay.max_delay + 1
-    steps = 60
-    rows = rollout(env, steps)
+@pytest.fixture(scope="module")
+def counter_run():
+    """CounterEnv with rings for every setting below (no episode ends): one compiled rollout."""
+    env = make_env("counter", episode_length=10_000, num_envs=64, max_obs_delay=13, max_action_delay=6)
+    return env, make_rollout(env, 60)
 
+
+@pytest.mark.parametrize("obs_delay,action_delay", [("uniform", "none"), ("uniform", "gamma"), ("constant:5", "constant:2")])
+def test_each_reward_enters_the_target_of_the_action_that_earned_it_exactly_once(obs_delay, action_delay,
+                                                                                 counter_run):
+    env, run = counter_run
+    window = delays.joint(delays.get(obs_delay), delays.get(action_delay)).max_delay + 1
+    rows = run(jax.random.PRNGKey(0), *env.env.padded_pmfs(obs_delay, action_delay))
+    steps = rows["reward"].shape[0]
     # The inner env's record, independently: step j paid n = j + 1 (no episode ends here) with the
     # action whose value the inner observation shows after it.
-    @jax.jit
-    def inner_record(key):
-        def body(s, _):
-            nxt = env.step(s, (s.info["steps"] + 1).astype(jnp.float32)[:, None])
-            return nxt, nxt.env.inner.obs
-        return jax.lax.scan(body, env.reset(key), None, length=steps)[1]
-
-    inner = np.asarray(inner_record(jax.random.PRNGKey(0)))  # [steps, N, 2]: step count, applied value
+    inner = rows["inner_obs"]  # [steps, N, 2]: step count, applied value
     np.testing.assert_array_equal(rows["inner_reward"], inner[..., 0])
     starts, win = windows(rows, window)
     _, own, _, applied = credit(win, np.zeros(win["reward"].shape[::2]), 1.0)  # gamma 1: plain sums

@@ -61,6 +61,7 @@ def test_a_reached_target_is_timed_and_the_run_stopped(paths):
     assert "| point, uniform | 2 | -1,000,000,000.0 | cold | **" in part and "- A: `python experiments" in part
 
 
+@pytest.mark.slow  # 27 s on 2 cores; the reached case above runs the same code path
 def test_a_time_limit_is_not_reached(paths):
     code, data = run(paths, "--runs", "cold", "--target", "1e9", "--time-limit", "0.5", "--stop-wait", "20")
     assert code == tts.EXIT_NOT_REACHED
