@@ -100,7 +100,8 @@ def history_lengths(spec: AlgorithmSpec, total_delay: delays_lib.DelayDistributi
 class LearnerConfig:
     """Learner hyperparameters, shared by :class:`AgentConfig` and :class:`TrainConfig`.
 
-    Defaults are the official D2AC ones.
+    Defaults are the official D2AC ones but the SDR target's law (``hindsight``; the paper's target
+    and inputs are ``PAPER_SDR``).
     """
 
     algo: str = "d2ac"

@@ -18,7 +18,7 @@ With ``pmf = [1]`` (no delay) this is the ordinary one-step soft target.
 Where the mass comes from (``sdr_law``): ``send``, the total delay's pmf (the
 paper and the official code); ``arrival``, the law of the row at which a_t's
 consequence first reaches the agent (:func:`d2ac_jax.delays.arrival`);
-``hindsight``, all mass on that row itself, read after the fact from each
+``hindsight`` (the default), all mass on that row itself, read after the fact from each
 row's ``action_lag`` (:func:`hindsight_mass`). A window whose mass all lies
 past the episode end holds an action whose consequence never arrived: its
 target falls back to k = 0 (the paper table's runs), or the window is dropped
