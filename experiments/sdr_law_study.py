@@ -124,6 +124,12 @@ def final_returns(directory: str, last: int = 1, upto: int | None = None) -> dic
     return out
 
 
+def evaluated_updates(directory: str) -> int:
+    """The updates of a run's last evaluation (the budget its cells show), else its summary's updates."""
+    done = [r["updates"] for r in read_jsonl(os.path.join(directory, "eval.jsonl")) if "updates" in r]
+    return max(done) if done else json.load(open(os.path.join(directory, "summary.json"))).get("updates", 0)
+
+
 def cell(mean: float, sem: float, bold: bool) -> str:
     text = f"{mean:.1f} ± {sem:.1f}"
     return f"**{text}**" if bold else text
@@ -167,8 +173,8 @@ def stats_table(header: str, dirs: dict[str, list[str]], stats: dict, upto: int 
             best_sem = next(stats[u][d][1] for u in have if d in stats[u] and stats[u][d][0] == best)
             m, s = stats[v][d]
             row.append(cell(m, s, m >= best - best_sem))
-        steps = min(json.load(open(os.path.join(x, "summary.json"))).get("updates", 0) for x in dirs[v])
-        done = all(finished(x) for x in dirs[v]) or (upto is not None and steps >= upto)
+        steps = min(evaluated_updates(x) for x in dirs[v])
+        done = all(finished(x) for x in dirs[v]) if upto is None else steps >= upto
         lines.append(f"| {v}{'' if done else f' (unfinished, {steps} updates)'} | "
                      + " | ".join(row) + " |")
     return lines

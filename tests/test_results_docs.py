@@ -139,10 +139,11 @@ def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, sdr_d
 TARGET_SCREEN = os.path.join(ROOT, "results", "target_screen")
 
 
-@pytest.mark.parametrize("updates", [None, 122400])
+@pytest.mark.parametrize("updates", [None, 122400, 204000])
 def test_target_screen_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_docs, updates):
     """``sdr_law_study.py --table-only`` with results/target_screen/references.txt writes the
-    committed RESULTS.md (RESULTS_122400.md at that budget), and docs/SDR_LAW.md holds its rows."""
+    committed RESULTS.md (RESULTS_<N>.md at a budget of N updates), and docs/SDR_LAW.md holds the
+    rows of the budgets it shows."""
     import sdr_law_study
 
     out = tmp_path / "target_screen"
@@ -163,7 +164,9 @@ def test_target_screen_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_d
     section = sdr_docs.split("## Crediting each action its own reward", 1)[1].split("\n## ", 1)[0]
     hopper = "\n".join(generated).split("### walker2d")[0]
     rows = _table_after(hopper, "| variant (law/unapplied[/return][/layout][/tag]) |")
-    assert len(rows) == 6 and all(row in section for row in rows)
+    assert len(rows) == 6
+    if updates is not None:
+        assert all(row in section for row in rows)
 
 
 def test_cpu_sweep_table_in_usage_is_what_the_runs_give(tmp_path):
