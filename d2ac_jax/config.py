@@ -129,6 +129,9 @@ class LearnerConfig:
     sdr_input: str = "obs"
     critic_obs: str = "delayed"
     lr_schedule: str = "constant"
+    # Networks see observations centred and scaled by the run's running statistics (as brax's SAC
+    # and FastTD3; d2ac_jax/normalization.py); off, as the official code.
+    obs_norm: bool = False
 
     def _validate_learner(self):
         if self.algo not in ALGORITHMS:

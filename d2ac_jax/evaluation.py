@@ -8,7 +8,9 @@ max total delay + 1`` agent steps (the longest an episode can last). Early in
 training, when episodes end after a few dozen steps, this skips most of the
 horizon; under a vmap over runs the loop runs until the longest has ended.
 Compile it once (jit, and vmap over seeds) and call it between training
-chunks.
+chunks. ``policy_params`` here is what the agent acts with,
+``trainer.agent.acting_params(agent_state)``: the policy's parameters, and
+with ``obs_norm`` the observation statistics too.
 
 The same episodes can instead ride along with training
 (``config.eval_alongside``): :class:`Evaluator` splits an evaluation into

@@ -160,7 +160,8 @@ def episode(cfg, trainer, state, seed: int = 0, delay: str | None = None, episod
     if not 0 <= seed < cfg.num_seeds:
         raise RenderError(f"--seed {seed}: the run has seeds 0..{cfg.num_seeds - 1}")
     env, setting, (obs_pmf, action_pmf), history_used, delay_name = rollout_env(cfg, trainer, delay)
-    params = jax.tree.map(lambda x: x[setting * cfg.num_seeds + seed], state.agent.policy_params)
+    params = jax.tree.map(lambda x: x[setting * cfg.num_seeds + seed],
+                          trainer.agent.acting_params(state.agent))
     horizon = cfg.episode_length + env.max_obs_delay + env.max_action_delay + 1
     rollout = make_rollout(env, trainer.agent.act_deterministic, horizon)
     states, rewards, done = jax.device_get(rollout(params, jax.random.PRNGKey(episode_seed), obs_pmf, action_pmf,

@@ -106,7 +106,11 @@ class Sweep:
         if episodes is not None:
             evaluator = dataclasses.replace(evaluator, episodes=episodes)
         riders = _idle_riders(evaluator, slots or self.eval_slots, jnp.asarray(self.delay_index, jnp.int32))
-        return self._sharded(jax.eval_shape(riders, self.abstract_state(keys).agent.policy_params, keys))
+        return self._sharded(jax.eval_shape(riders, self.acting_params(self.abstract_state(keys)), keys))
+
+    def acting_params(self, state: TrainState):
+        """What the evaluations act with, ``[R]``: the runs' policies (and, with obs_norm, statistics)."""
+        return self.trainer.agent.acting_params(state.agent)
 
     def _sharded(self, shapes):
         if self.sharding is None:

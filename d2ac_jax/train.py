@@ -564,7 +564,7 @@ class _Run:
             task = bar.add_task("training", total=sched.env_steps(sched.total_iterations),
                                 completed=sched.env_steps(self.iterations), rates="", eval="-")
             try:
-                self._report(self.evals.begin(self.state.agent.policy_params))
+                self._report(self.evals.begin(self.sweep.acting_params(self.state)))
                 # The first evaluation; resumed: the one due at the checkpoint, if any.
                 if self.iterations == 0 and not self.resume or self._eval_due():
                     self._start_evaluation()
@@ -658,8 +658,8 @@ class _Run:
     def _start_evaluation(self) -> None:
         """Evaluates the current policy now, or starts it riding along."""
         env_steps = self.sched.env_steps(self.iterations)
-        self._report(self.evals.start(self.state.agent.policy_params, env_steps, self.sched.updates(self.iterations),
-                                      self._wall()))
+        self._report(self.evals.start(self.sweep.acting_params(self.state), env_steps,
+                                      self.sched.updates(self.iterations), self._wall()))
         self.progress["next_eval"] = env_steps
 
     def _evaluate_after_chunk(self, finished: bool) -> None:

@@ -294,8 +294,10 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
         episodes = {"episode_return_sum": jnp.sum(jnp.where(done, ret, 0.0)),
                     "episode_length_sum": jnp.sum(jnp.where(done, length, 0)).astype(jnp.float32),
                     "episodes": jnp.sum(done).astype(jnp.float32)}
-        state = state.replace(env=next_env, buffer=buf, episode_return=jnp.where(done, 0.0, ret),
-                              episode_length=jnp.where(done, 0, length), env_steps=state.env_steps + n)
+        # obs_norm: the statistics take every observation the policy will act on, warm-up included.
+        state = state.replace(agent=agent.observe(state.agent, next_env.obs), env=next_env, buffer=buf,
+                              episode_return=jnp.where(done, 0.0, ret), episode_length=jnp.where(done, 0, length),
+                              env_steps=state.env_steps + n)
         return state, episodes, riders
 
     def init(key: jax.Array, delay_index: jax.Array | int = 0) -> TrainState:
@@ -329,7 +331,7 @@ def make_train(config: TrainConfig, env: TrainingEnv | None = None, delays=None)
     def iteration(carry: tuple[TrainState, EvalEpisodes | None], start_step: jax.Array | None):
         state, riders = carry
         key, act_key, update_key = jax.random.split(state.key, 3)
-        action = agent.act(state.agent.policy_params, state.env.obs, act_key,
+        action = agent.act(agent.acting_params(state.agent), state.env.obs, act_key,
                            history=state.env.info["action_history"], in_flight=state.env.info["in_flight"])
         state, episodes, riders = env_step(state.replace(key=key), action, riders)
 

@@ -17,7 +17,10 @@ The ``window`` target evaluations run as one batched network pass.
 Inputs: the policy sees the delayed observation and, if
 ``config.actor_history > 0``, the newest that many actions of the history
 (state augmentation); the critic likewise with ``config.critic_history``
-(BPQL projects its critic onto the observation alone).
+(BPQL projects its critic onto the observation alone). With ``config.obs_norm``
+both see the observation part normalised by the run's running statistics
+(``AgentState.obs_stats``, merged by ``Agent.observe``; the actions stay raw), and
+the acting functions take ``Agent.acting_params(state)``, which carries them.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from d2ac_jax import losses, sdr
+from d2ac_jax import losses, normalization, sdr
 from d2ac_jax.delays import shift_history
 from d2ac_jax.config import AgentConfig
 from d2ac_jax.networks import CriticEnsemble, TanhGaussianPolicy, sample_tanh_gaussian
@@ -58,6 +61,7 @@ class AgentState:
     # d; the env zeroes the older slots of a history padded for a delay sweep, and so does the learner).
     history_used: jax.Array
     step: jax.Array  # [] int32 critic updates done
+    obs_stats: normalization.RunningStats | None = None  # with obs_norm: what the run observed so far
 
 
 @struct.dataclass
@@ -70,6 +74,9 @@ class Agent:
     actor_step: Callable = struct.field(pytree_node=False)
     act: Callable[[Params, jax.Array, jax.Array], jax.Array] = struct.field(pytree_node=False)
     act_deterministic: Callable[[Params, jax.Array], jax.Array] = struct.field(pytree_node=False)
+    # (state) -> what act/act_deterministic take: policy_params, and with obs_norm the statistics too
+    acting_params: Callable[[AgentState], Any] = struct.field(pytree_node=False)
+    observe: Callable[[AgentState, jax.Array], AgentState] = struct.field(pytree_node=False)  # merge obs stats
 
 
 CRITIC_METRICS = ("critic_loss", "q_mean", "q_std", "target_mean", "unapplied")
@@ -108,14 +115,20 @@ def make_agent(config: AgentConfig) -> Agent:
     in_flight_input = config.in_flight_input
     credit = config.credits_rewards
     true_critic = config.true_critic
+    obs_norm = config.obs_norm
 
-    def augment(obs: jax.Array, history: jax.Array | None, n: int, in_flight: jax.Array | None) -> jax.Array:
-        """``obs`` [..., obs_dim] with the newest ``n`` actions of ``history`` [..., M, act] appended.
+    def norm(stats: normalization.RunningStats | None, obs: jax.Array) -> jax.Array:
+        return normalization.normalize(stats, obs) if obs_norm else obs
+
+    def augment(stats, obs: jax.Array, history: jax.Array | None, n: int, in_flight: jax.Array | None) -> jax.Array:
+        """``obs`` [..., obs_dim] (normalised by ``stats`` under obs_norm) with the newest ``n``
+        actions of ``history`` [..., M, act] appended.
 
         With ``sdr_input: in_flight`` only the newest ``in_flight`` [...] (int) of them are kept
         (the older ones, which the observation already reflects, are zeroed) and a 0/1 mask of
         the kept slots [..., n] follows, so a zero action and an empty slot differ.
         """
+        obs = norm(stats, obs)
         if n == 0:
             return obs
         if history is None:
@@ -131,11 +144,11 @@ def make_agent(config: AgentConfig) -> Agent:
         parts.insert(1, recent.reshape(recent.shape[:-2] + (-1,)))
         return jnp.concatenate(parts, axis=-1)
 
-    def actor_input(obs, history, in_flight=None):
-        return augment(obs, history, config.actor_history, in_flight)
+    def actor_input(stats, obs, history, in_flight=None):
+        return augment(stats, obs, history, config.actor_history, in_flight)
 
-    def critic_input(obs, history, in_flight=None):
-        return augment(obs, history, config.critic_history, in_flight)
+    def critic_input(stats, obs, history, in_flight=None):
+        return augment(stats, obs, history, config.critic_history, in_flight)
 
     def init(key: jax.Array, pmf: jax.Array, history_used: jax.Array | int | None = None) -> AgentState:
         """Fresh parameters; ``pmf`` ``[window]`` is the target's delay pmf.
@@ -148,8 +161,9 @@ def make_agent(config: AgentConfig) -> Agent:
         history = jnp.zeros((1, config.history_size, config.action_size))
         in_flight = jnp.zeros((1,), jnp.int32)
         act = jnp.zeros((1, config.action_size))
-        policy_params = policy.init(pkey, actor_input(obs, history, in_flight))
-        critic_params = critic.init(ckey, critic_input(obs, history, in_flight), act)
+        stats = normalization.init(config.obs_size) if obs_norm else None
+        policy_params = policy.init(pkey, actor_input(stats, obs, history, in_flight))
+        critic_params = critic.init(ckey, critic_input(stats, obs, history, in_flight), act)
         log_alpha = jnp.asarray(config.init_log_alpha, jnp.float32)
         return AgentState(
             policy_params=policy_params,
@@ -164,7 +178,20 @@ def make_agent(config: AgentConfig) -> Agent:
             pmf=jnp.asarray(pmf, jnp.float32),
             history_used=jnp.asarray(config.history_size if history_used is None else history_used, jnp.int32),
             step=jnp.zeros((), jnp.int32),
+            obs_stats=stats,
         )
+
+    def observe(state: AgentState, obs: jax.Array) -> AgentState:
+        """``state`` with the observations ``obs`` [..., obs_dim] merged into its statistics (obs_norm)."""
+        if not obs_norm:
+            return state
+        return state.replace(obs_stats=normalization.update(state.obs_stats, obs))
+
+    def acting_params(state: AgentState):
+        return (state.policy_params, state.obs_stats) if obs_norm else state.policy_params
+
+    def split_acting(acting) -> tuple[Params, normalization.RunningStats | None]:
+        return acting if obs_norm else (acting, None)
 
     def batch_shape(state: AgentState, batch: Batch) -> tuple[int, int]:
         """``(batch, window)`` of ``batch``; its window must be the pmf's length."""
@@ -203,12 +230,12 @@ def make_agent(config: AgentConfig) -> Agent:
                 next_history = shift_history(batch["history"][:, 0], action, state.history_used)
             next_action, next_log_prob = sample_tanh_gaussian(
                 key, *target_pass_policy.apply(state.policy_params,
-                                               actor_input(batch["next_obs"][:, 0], next_history)))
-            next_q, _ = target_pass_critic.apply(state.target_critic_params, at_index(batch["next_obs"], d),
-                                                 next_action)
+                                               actor_input(state.obs_stats, batch["next_obs"][:, 0], next_history)))
+            next_q, _ = target_pass_critic.apply(state.target_critic_params,
+                                                 norm(state.obs_stats, at_index(batch["next_obs"], d)), next_action)
             next_value = jnp.min(next_q, axis=0) - alpha * next_log_prob
             target = at_index(batch["reward"], d) + config.gamma * (1.0 - at_index(batch["terminal"], d)) * next_value
-        critic_obs = at_index(batch["obs"], d)
+        critic_obs = norm(state.obs_stats, at_index(batch["obs"], d))
 
         def loss_fn(params):
             mean, std = critic.apply(params, critic_obs, action)
@@ -257,14 +284,15 @@ def make_agent(config: AgentConfig) -> Agent:
             next_return = jnp.min(next_mean, axis=0)
         return next_return - alpha * next_log_prob
 
-    def row_inputs(batch: Batch) -> tuple[jax.Array, jax.Array]:
+    def row_inputs(state: AgentState, batch: Batch) -> tuple[jax.Array, jax.Array]:
         """The policy's and critic's inputs ``[B, ...]`` at index 0 of the windows."""
+        stats = state.obs_stats
         history = batch["history"][:, 0] if augmented else None
         in_flight = batch["in_flight"][:, 0] if in_flight_input else None
-        policy_x = actor_input(batch["obs"][:, 0], history, in_flight)
+        policy_x = actor_input(stats, batch["obs"][:, 0], history, in_flight)
         if true_critic:
-            return policy_x, critic_input(batch["true_obs"][:, 0], history, batch["true_in_flight"][:, 0])
-        return policy_x, critic_input(batch["obs"][:, 0], history, in_flight)
+            return policy_x, critic_input(stats, batch["true_obs"][:, 0], history, batch["true_in_flight"][:, 0])
+        return policy_x, critic_input(stats, batch["obs"][:, 0], history, in_flight)
 
     def next_row_inputs(state: AgentState, batch: Batch, rows: slice) -> tuple[jax.Array, jax.Array]:
         """The policy's and critic's inputs ``[B, R, ...]`` at the next observations of window rows ``rows``."""
@@ -274,11 +302,13 @@ def make_agent(config: AgentConfig) -> Agent:
             next_history = shift_history(pick(batch["history"]), pick(batch["action"]), state.history_used)
         if in_flight_input:  # every sent action the next observation does not reflect (at most the run's)
             policy_in_flight = jnp.minimum(pick(batch["action_lag"]), state.history_used)
-        policy_x = actor_input(pick(batch["next_obs"]), next_history, policy_in_flight)
+        stats = state.obs_stats
+        policy_x = actor_input(stats, pick(batch["next_obs"]), next_history, policy_in_flight)
         if true_critic:
-            critic_x = critic_input(pick(batch["next_true_obs"]), next_history, pick(batch["next_true_in_flight"]))
+            critic_x = critic_input(stats, pick(batch["next_true_obs"]), next_history,
+                                    pick(batch["next_true_in_flight"]))
         else:
-            critic_x = critic_input(pick(batch["next_obs"]), next_history, policy_in_flight)
+            critic_x = critic_input(stats, pick(batch["next_obs"]), next_history, policy_in_flight)
         return policy_x, critic_x
 
     def critic_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
@@ -304,7 +334,7 @@ def make_agent(config: AgentConfig) -> Agent:
             target = jax.lax.stop_gradient(jnp.sum(weights * step_y, axis=1))
         # sdr_unapplied=drop: windows whose action's consequence cannot have arrived leave the loss.
         keep = arrived if config.sdr_unapplied == "drop" else None
-        critic_obs = row_inputs(batch)[1]
+        critic_obs = row_inputs(state, batch)[1]
 
         def loss_fn(params):
             mean, std = critic.apply(params, critic_obs, action)
@@ -324,11 +354,11 @@ def make_agent(config: AgentConfig) -> Agent:
 
     def _actor_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         alpha = jnp.exp(state.log_alpha)
-        policy_obs, critic_obs = row_inputs(batch)
+        policy_obs, critic_obs = row_inputs(state, batch)
         valid = None
         if spec.aligned_critic:  # a_t acts on the state seen d steps later
             d, valid = aligned_index(state, batch)
-            critic_obs = at_index(batch["obs"], d)
+            critic_obs = norm(state.obs_stats, at_index(batch["obs"], d))
 
         def loss_fn(params):
             new_action, log_prob = sample_tanh_gaussian(key, *policy.apply(params, policy_obs))
@@ -380,23 +410,26 @@ def make_agent(config: AgentConfig) -> Agent:
             state, actor_metrics = (actor_step if with_actor else skip)(state, batch, actor_key)
         return state, {**metrics, **actor_metrics, "actor_updates": do_actor.astype(jnp.float32)}
 
-    def act(policy_params: Params, obs: jax.Array, key: jax.Array, history: jax.Array | None = None,
+    def act(acting: Any, obs: jax.Array, key: jax.Array, history: jax.Array | None = None,
             in_flight: jax.Array | None = None) -> jax.Array:
-        """Stochastic actions ``[..., act_dim]`` for exploration.
+        """Stochastic actions ``[..., act_dim]`` for exploration; ``acting``: ``acting_params(state)``
+        (``state.policy_params`` unless obs_norm).
 
         ``history`` (``[..., M, act_dim]``, the env's ``info['action_history']``)
         is needed when the policy is state-augmented, and ``in_flight``
         (``[...]`` int, ``info['in_flight']``) with ``sdr_input: in_flight``.
         """
-        return sample_tanh_gaussian(key, *policy.apply(policy_params, actor_input(obs, history, in_flight)))[0]
+        params, stats = split_acting(acting)
+        return sample_tanh_gaussian(key, *policy.apply(params, actor_input(stats, obs, history, in_flight)))[0]
 
-    def act_deterministic(policy_params: Params, obs: jax.Array, history: jax.Array | None = None,
+    def act_deterministic(acting: Any, obs: jax.Array, history: jax.Array | None = None,
                           in_flight: jax.Array | None = None) -> jax.Array:
         """``tanh(mean)``: the evaluation policy."""
-        return jnp.tanh(policy.apply(policy_params, actor_input(obs, history, in_flight))[0])
+        params, stats = split_acting(acting)
+        return jnp.tanh(policy.apply(params, actor_input(stats, obs, history, in_flight))[0])
 
     return Agent(init=init, update=update, critic_step=critic_step, actor_step=actor_step, act=act,
-                 act_deterministic=act_deterministic)
+                 act_deterministic=act_deterministic, acting_params=acting_params, observe=observe)
 
 
 def make_update(config: AgentConfig) -> Callable[[AgentState, Batch, jax.Array], tuple[AgentState, Metrics]]:
