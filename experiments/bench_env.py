@@ -244,7 +244,8 @@ def prepare_all(args):
         yield from map(one, cases(args))
         return
     with concurrent.futures.ThreadPoolExecutor(args.compile_workers) as pool:
-        yield from pool.map(one, cases(args))
+        prepared = list(pool.map(one, cases(args)))  # XLA autotunes on the GPU: no timing meanwhile
+    yield from prepared
 
 
 def main(argv=None):

@@ -384,3 +384,20 @@ def test_bench_env_takes_the_papers_tasks_with_their_episode_lengths(capsys):
     with pytest.raises(SystemExit) as e:
         bench_env.parse_args(["--env", "point", "--quick"])
     assert e.value.code == 2 and "error: --env: 'point' is not a brax MuJoCo env" in capsys.readouterr().err
+
+
+def test_bench_env_takes_several_tasks_in_one_call(capsys):
+    """``--env ant,reacher``: each task keeps its own episode length; a bad name anywhere in the
+    list, or no compile worker, is one error line (exit 2). Arguments only."""
+    import bench_env
+
+    args = bench_env.parse_args(["--env", "ant,reacher", "--num-envs", "1024,8192", "--delayed-only",
+                                 "--compile-workers", "4"])
+    assert args.envs == ["ant", "reacher"] and args.episode_lengths == {"ant": 1000, "reacher": 50}
+    assert bench_env.cases(args) == [("ant", 1024), ("ant", 8192), ("reacher", 1024), ("reacher", 8192)]
+    assert args.delayed_only and args.compile_workers == 4
+    for bad, message in ((["--env", "ant,point"], "--env: 'point' is not a brax MuJoCo env"),
+                         (["--compile-workers", "0"], "--compile-workers must be >= 1")):
+        with pytest.raises(SystemExit) as e:
+            bench_env.parse_args(bad)
+        assert e.value.code == 2 and f"error: {message}" in capsys.readouterr().err
