@@ -11,6 +11,7 @@ SIGINT/SIGTERM (after saving a checkpoint; a second signal: at once, without).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime
 import json
@@ -228,6 +229,7 @@ class _StopFlag:
     def __init__(self, restore: bool = True):
         self.signum: int | None = None
         self.training = False  # False while setting up: the stop comes after the first chunk
+        self.setting_up = "after the first chunk (still setting up)"  # when a stop asked before training comes
         self.eta: Callable[[], float | None] = lambda: None
         self.resume_hint = "no checkpoint of this run was saved yet"
         self._restore = restore
@@ -270,7 +272,7 @@ class _StopFlag:
             self.signum = signum
             eta = self.eta()
             if not self.training:
-                when = "after the first chunk (still setting up)"
+                when = self.setting_up
             else:
                 when = "after this chunk" + (f" (~{max(1, math.ceil(eta))} s)" if eta is not None else "")
             _write_stderr(f"{name}: stopping {when}; Ctrl-C again to stop now without saving")
@@ -840,10 +842,12 @@ def dry_run(cfg, out_dir: str) -> int:
     return EXIT_OK
 
 
-def main(argv=None, keep_signal_handlers: bool = False) -> int:
+def main(argv=None, keep_signal_handlers: bool = False, stop: _StopFlag | None = None) -> int:
     """The command line; returns the exit code. ``keep_signal_handlers``: leave this run's
     SIGINT/SIGTERM handling in place after it (the process is about to end: a second signal
-    during its shutdown still exits cleanly)."""
+    during its shutdown still exits cleanly). ``stop``: that handling, already in place (``python
+    -m d2ac_jax.train`` enters it before the first heavy import, so a Ctrl-C at any moment stops
+    the run as one during set-up does)."""
     try:
         parser = build_parser()  # (imports the config module: --algo's choices are its ALGORITHMS)
         from d2ac_jax.checkpoint import CheckpointError
@@ -869,15 +873,19 @@ def main(argv=None, keep_signal_handlers: bool = False) -> int:
         if args.time_limit is not None and args.time_limit <= 0:
             raise UsageError("--time-limit must be > 0 seconds")
         if args.dry_run:
+            if stop is not None:
+                stop.setting_up = "when the dry run has printed (it writes nothing)"
             prepare_out_dir(out_dir, create=False)
             check_run_dir(out_dir, bool(args.resume), latest_checkpoint(out_dir))
-            return dry_run(cfg, out_dir)
+            code = dry_run(cfg, out_dir)
+            return EXIT_SIGNAL[stop.signum] if stop is not None and stop.signum is not None else code
         prepare_out_dir(out_dir)  # before anything compiles
         from d2ac_jax.compile_cache import persistent_cache
 
         # The handlers are in place before anything compiles, so a signal that comes during
         # set-up also stops cleanly (with a checkpoint) after the first chunk.
-        with persistent_cache(args.compile_cache), _StopFlag(restore=not keep_signal_handlers) as stop:
+        handling = contextlib.nullcontext(stop) if stop is not None else _StopFlag(restore=not keep_signal_handlers)
+        with persistent_cache(args.compile_cache), handling as stop:
             return train(cfg, out_dir, resume=bool(args.resume), time_limit=args.time_limit,
                          tensorboard=not args.no_tensorboard, stop=stop)
     except (UsageError, ConfigError, CheckpointError) as e:
@@ -889,4 +897,8 @@ def main(argv=None, keep_signal_handlers: bool = False) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(keep_signal_handlers=True))
+    # From here on a signal never raises KeyboardInterrupt (which, inside an extension module's
+    # import, surfaces as an ImportError, or is lost in C code): the first stops the run after its
+    # first chunk, the second ends the process at once.
+    with _StopFlag(restore=False) as _stop:
+        sys.exit(main(stop=_stop))

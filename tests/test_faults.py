@@ -324,6 +324,43 @@ def test_second_signal_stops_at_once_without_saving_and_the_run_resumes(cache_di
     assert summary(out)["finished"] is True
 
 
+def _wait_for_signal_handling(proc, timeout=60.0):
+    """Until ``python -m d2ac_jax.train`` has entered its signal handling (its wakeup socket is open),
+    which it does before its first heavy import; Linux's /proc shows the socket."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            if any(os.readlink(f"/proc/{proc.pid}/fd/{fd}").startswith("socket:")
+                   for fd in os.listdir(f"/proc/{proc.pid}/fd")):
+                return
+        except OSError:  # a descriptor closed while listed
+            pass
+        time.sleep(0.005)
+    raise AssertionError("no signal handling within the timeout")
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs Linux's /proc")
+def test_a_signal_during_the_imports_stops_the_run_after_its_first_chunk(cache_dir, tmp_path):
+    """Ctrl-C while the trainer still imports JAX (before its banner) is neither lost in C code
+    nor an ImportError: the run sets up, trains its first chunk, saves it and exits 130."""
+    out = tmp_path / "run"
+    proc, watchdog = _start(cache_dir, out)
+    _wait_for_signal_handling(proc)
+    with open(f"/proc/{proc.pid}/maps") as f:
+        jax_loaded = "jaxlib" in f.read()
+    proc.send_signal(signal.SIGINT)
+    lines = _finish(proc, watchdog, [])
+    assert not jax_loaded  # the handling was in place before JAX's import began
+    texts = [t for _, t in lines]
+    err = "\n".join(texts)
+    assert proc.returncode == 130, err
+    _assert_clean(err)
+    said = texts.index("SIGINT: stopping after the first chunk (still setting up); Ctrl-C again to stop now "
+                       "without saving")
+    assert said < min(i for i, t in enumerate(texts) if t.startswith("d2ac-jax")), err  # before the set-up
+    assert ckpt_steps(out) == [600] and "stopped by SIGINT; resume with" in err, err  # the first chunk's
+
+
 # First signal at varied moments after the banner (set-up, compiling, warm-up, first chunks,
 # saves; with evaluations alongside, their program compiling in a background thread too), the
 # second 0.15 s later: each time a prompt, clean exit 130.
