@@ -135,7 +135,8 @@ def make_rollout(env, act, horizon: int):
         start = env.reset(key, obs_pmf, action_pmf, history_used)
 
         def step(s, _):
-            action = act(params, s.obs[None], history=s.info["action_history"][None])[0]
+            action = act(params, s.obs[None], history=s.info["action_history"][None],
+                         in_flight=s.info["in_flight"][None])[0]
             s = env.step(s, action)
             return s, (s.pipeline_state, s.reward, s.done)
 

@@ -41,6 +41,39 @@ def test_running_stats_merge_batches_exactly():
     np.testing.assert_allclose(normalization.std(stats), every.std(0), rtol=1e-5)
 
 
+STEPS, BATCH = 600_000, 32  # 1.92e7 observations: past float32's 2**24 exact integers
+
+
+def _drifting(t, row, xp):
+    """Observations of merge ``t`` (rows ``row``): a drifting height-like dimension (1.25 -> 1.35,
+    noise std ~0.014) and a stationary one far from 0 (100, std ~0.29). The noise is a
+    multiplicative hash of the index in uint32, so NumPy (``xp=np``) and JAX make the same values."""
+    i = t.astype(xp.uint32) * xp.uint32(BATCH) + row.astype(xp.uint32)
+    noise = (i * xp.uint32(2654435761) & xp.uint32(0xFFFFFF)).astype(xp.float32) / 2.0**24 - 0.5
+    return 1.25 + 0.1 * t.astype(xp.float32) / STEPS + 0.05 * noise, 100.0 + noise
+
+
+def test_running_stats_stay_exact_over_tens_of_millions_of_small_batches():
+    """Merges of 32 observations, 600,000 times (a small layout's long run): the count stays exact
+    and the mean and std stay those of float64 NumPy (a float32 mean would freeze: each merge's
+    change falls below its rounding), within 1e-3 of the std."""
+    def body(stats, t):
+        a, b = _drifting(t, jnp.arange(BATCH), jnp)
+        return normalization.update(stats, jnp.stack([a, b], axis=-1)), None
+
+    stats, _ = jax.jit(lambda s: jax.lax.scan(body, s, jnp.arange(STEPS)))(normalization.init(2))
+    total, sums, squares = 0, np.zeros(2), np.zeros(2)
+    for t in np.array_split(np.arange(STEPS), 20):  # in parts, summed in float64
+        a, b = _drifting(t[:, None], np.arange(BATCH)[None, :], np)
+        x = np.stack([a.ravel(), b.ravel()], axis=-1).astype(np.float64)
+        total, sums, squares = total + x.shape[0], sums + x.sum(0), squares + np.square(x).sum(0)
+    mean = sums / total
+    std = np.sqrt(squares / total - np.square(mean))
+    assert int(stats.count) == total == STEPS * BATCH
+    np.testing.assert_allclose(stats.mean, mean, atol=1e-3 * std.min())
+    np.testing.assert_allclose(normalization.std(stats), std, rtol=1e-3)
+
+
 def test_normalize_before_any_data_floors_and_clips():
     """No data yet: the identity (up to the clip). A dimension that never moved is centred, not
     divided by ~0; a value far outside the seen ones stops at +/- CLIP."""

@@ -88,13 +88,14 @@ def _by_hand(run_dir: str, seed: int, episode_seed: int, read=lambda p: p.x.pos)
     trainer = make_train(cfg)
     sweep = make_sweep(trainer, cfg.num_seeds, 1)
     state, _ = Checkpointer(os.path.join(run_dir, "checkpoints")).restore(sweep.abstract_state(sweep.run_keys(cfg.seed)))
-    params = jax.tree.map(lambda x: x[seed], state.agent.policy_params)
+    params = jax.tree.map(lambda x: x[seed], trainer.agent.acting_params(state.agent))
     env, table = trainer.env.env, trainer.delay_table
     s = env.reset(jax.random.PRNGKey(episode_seed), table.obs_pmf[0], table.action_pmf[0], table.history_used[0])
     step, act = jax.jit(env.step), jax.jit(trainer.agent.act_deterministic)
     positions, rewards = [np.asarray(read(s.pipeline_state))], []
     while True:
-        action = act(params, s.obs[None], history=s.info["action_history"][None])[0]
+        action = act(params, s.obs[None], history=s.info["action_history"][None],
+                     in_flight=s.info["in_flight"][None])[0]
         s = step(s, action)
         positions.append(np.asarray(read(s.pipeline_state)))
         rewards.append(float(s.reward))
@@ -102,8 +103,7 @@ def _by_hand(run_dir: str, seed: int, episode_seed: int, read=lambda p: p.x.pos)
             return np.stack(positions), np.asarray(rewards)
 
 
-@pytest.fixture(scope="module")
-def pendulum_run(tmp_path_factory):
+def _pendulum_run(tmp_path_factory, name: str, extra=()) -> str:
     """A run directory as the trainer leaves it, its checkpoint taken right after the warm-up.
 
     Built from the trainer's own init and Checkpointer, not a training chunk: the chunk's
@@ -113,8 +113,8 @@ def pendulum_run(tmp_path_factory):
     from d2ac_jax.sweep import make_sweep
     from d2ac_jax.trainer import make_train
 
-    out = str(tmp_path_factory.mktemp("render") / "tiny_pendulum")
-    cfg = train.resolve_config(train.build_parser().parse_args(PENDULUM))
+    out = str(tmp_path_factory.mktemp("render") / name)
+    cfg = train.resolve_config(train.build_parser().parse_args(PENDULUM + list(extra)))
     os.makedirs(out)
     with open(os.path.join(out, "config.yaml"), "w") as f:
         yaml.safe_dump(cfg.to_dict(), f)
@@ -122,6 +122,24 @@ def pendulum_run(tmp_path_factory):
     state = sweep.init(sweep.run_keys(cfg.seed))
     Checkpointer(os.path.join(out, "checkpoints")).save(int(state.env_steps[0]), state, {"config": cfg.to_dict()})
     return out
+
+
+@pytest.fixture(scope="module")
+def pendulum_run(tmp_path_factory):
+    return _pendulum_run(tmp_path_factory, "tiny_pendulum")
+
+
+def test_a_policy_with_in_flight_inputs_and_normalised_observations_renders(tmp_path_factory, tmp_path):
+    """``sdr_input: in_flight`` and ``obs_norm: true`` (statistics of the warm-up): the page's
+    episode is the one stepped by hand with the policy's own inputs."""
+    run = _pendulum_run(tmp_path_factory, "pendulum_in_flight",
+                        ["--set", "sdr_input=in_flight", "--set", "obs_norm=true"])
+    out = tmp_path / "page.html"
+    assert render.main([run, "--seed", "0", "--episode-seed", "1", "-o", str(out)]) == 0
+    theta, _ = _by_hand(run, seed=0, episode_seed=1, read=lambda p: p[0])
+    frames = _embedded(out.read_text())["states"]["x"]
+    want = np.stack([np.cos(theta / 2), 0 * theta, np.sin(theta / 2), 0 * theta], axis=1)
+    np.testing.assert_allclose(np.array([f["rot"][0] for f in frames]), want, atol=1e-5)
 
 
 def test_pendulum_page_holds_the_episode_stepped_by_hand(pendulum_run, tmp_path, capsys):
