@@ -192,6 +192,7 @@ def test_long_run_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_docs):
     import front_door_study
 
     for name, flags in (("pendulum_uniform", ["--target", "none", "--title", "pendulum, uniform delay (CPU)"]),
+                        ("pendulum_constant5", ["--target", "none", "--title", "pendulum, constant 5 delay (CPU)"]),
                         ("front_door", []),
                         ("hopper_dg8", ["--target", "none", "--title", "hopper, double Gaussian delay, 8 seeds"]),
                         ("late_fall", ["--target", "none", "--title", "hopper, no delay"])):
