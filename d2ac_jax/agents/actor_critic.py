@@ -435,6 +435,8 @@ def make_agent(config: AgentConfig) -> Agent:
 def make_update(config: AgentConfig) -> Callable[[AgentState, Batch, jax.Array], tuple[AgentState, Metrics]]:
     """The pure, jittable ``update(agent_state, batch, key) -> (agent_state, metrics)``.
 
-    ``agent_state`` comes from ``make_agent(config).init(key, pmf)``.
+    ``agent_state`` comes from ``make_agent(config).init(key, pmf)``. With ``config.obs_norm``
+    the caller merges each new observation batch into it with ``make_agent(config).observe``
+    (the trainer does, at every env step), and acts with ``acting_params(agent_state)``.
     """
     return make_agent(config).update
