@@ -27,6 +27,8 @@ import re
 import subprocess
 import sys
 
+import yaml
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
@@ -114,10 +116,14 @@ def final_returns(directory: str, last: int = 1, upto: int | None = None) -> dic
     most ``upto`` updates (None: all)."""
     rows = [r for r in read_jsonl(os.path.join(directory, "eval.jsonl")) if upto is None or r["updates"] <= upto]
     steps = sorted({r["env_steps"] for r in rows})[-last:]
+    alone = None  # a run of one delay: its rows name none, its config does
+    if any("delay" not in r for r in rows):
+        with open(os.path.join(directory, "config.yaml")) as f:
+            alone = yaml.safe_load(f)["obs_delay"]
     per: dict[tuple[str, int], list[float]] = {}
     for r in rows:
         if r["env_steps"] in steps:
-            per.setdefault((r["delay"], r["seed"]), []).append(r["return_mean"])
+            per.setdefault((r.get("delay", alone), r["seed"]), []).append(r["return_mean"])
     out: dict[str, list[float]] = {}
     for (delay, _), values in sorted(per.items()):
         out.setdefault(delay, []).append(sum(values) / len(values))

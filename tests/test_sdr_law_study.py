@@ -98,3 +98,22 @@ def test_a_reference_given_twice_reads_its_delays_from_each_part(tmp_path):
         sdr_law_study.main(["--out", str(out), "--envs", "walker2d", "--table-only", *refs,
                             "--reference", f"walker2d:send/fallback (ref)={tmp_path / 'part3'}"])
     assert figure.stat().st_mtime_ns == drawn  # refused before anything was drawn
+
+
+def test_a_run_of_one_delay_is_read_under_its_configs_delay(tmp_path):
+    """A single-delay run's evaluation rows name no delay (``--delay constant:5``): its config's
+    ``obs_delay`` names their column."""
+    import json
+
+    import numpy as np
+    import yaml
+
+    run = tmp_path / "alone"
+    _fake_study_run(str(run), ["x"], np.random.default_rng(1))
+    rows = [json.loads(line) for line in (run / "eval.jsonl").read_text().splitlines()]
+    (run / "eval.jsonl").write_text("".join(json.dumps({k: v for k, v in r.items() if k != "delay"}) + "\n"
+                                            for r in rows))
+    (run / "config.yaml").write_text(yaml.safe_dump({"obs_delay": "constant:5"}))
+    finals = sdr_law_study.final_returns(str(run))
+    assert list(finals) == ["constant:5"]
+    assert finals["constant:5"] == [r["return_mean"] for r in rows if r["env_steps"] == 2000]
