@@ -21,9 +21,12 @@ from d2ac_jax.config import ALGORITHMS, TARGET_DTYPES, TrainConfig
 from d2ac_jax.trainer import make_update_loop
 
 
-def synthetic_batch(key, batch: int, window: int, obs: int, act: int) -> dict:
-    k = jax.random.split(key, 5)
-    return {
+def synthetic_batch(key, batch: int, window: int, obs: int, act: int, agent_config=None) -> dict:
+    """Random ``[batch, window, ...]`` transitions, with what ``agent_config``'s learner reads beyond them:
+    ``action_lag`` (the ``hindsight`` law, the default), ``history`` (the state-augmented baselines),
+    ``in_flight``. The ``credit`` return's fields come only from a real env (the trainer)."""
+    k = jax.random.split(key, 8)
+    data = {
         "obs": jax.random.normal(k[0], (batch, window, obs)),
         "action": jax.random.uniform(k[1], (batch, window, act), minval=-1, maxval=1),
         "reward": jax.random.normal(k[2], (batch, window)),
@@ -31,6 +34,19 @@ def synthetic_batch(key, batch: int, window: int, obs: int, act: int) -> dict:
         "episode_end": (jax.random.uniform(k[3], (batch, window)) < 0.01).astype(jnp.float32),
         "next_obs": jax.random.normal(k[4], (batch, window, obs)),
     }
+    if agent_config is None:
+        return data
+    if agent_config.credits_rewards or agent_config.true_critic:
+        raise ValueError("bench_update: the credit return and critic_obs: acted read a real env's rows; "
+                         "time them end to end (experiments/bench.py --only e2e)")
+    if agent_config.reads_action_lag:
+        data["action_lag"] = jax.random.randint(k[5], (batch, window), 0, window, jnp.int32)
+    if agent_config.history_size > 0:
+        data["history"] = jax.random.uniform(k[6], (batch, window, agent_config.history_size, act), minval=-1,
+                                             maxval=1)
+    if agent_config.in_flight_input:
+        data["in_flight"] = jax.random.randint(k[7], (batch, window), 0, agent_config.history_size + 1, jnp.int32)
+    return data
 
 
 def compiled_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3,
@@ -47,10 +63,11 @@ def compiled_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidd
     """
     cfg = TrainConfig(algo=algo, obs_delay=delay, hidden=tuple(hidden), batch_size=batch, updates_per_step=n,
                       update_unroll=unroll, target_dtype=target_dtype)
-    agent = make_agent(cfg.agent(obs, act))
+    agent_config = cfg.agent(obs, act)
+    agent = make_agent(agent_config)
     window = cfg.window
     pmf = jnp.asarray(cfg.target_pmf, jnp.float32)
-    data = synthetic_batch(jax.random.PRNGKey(1), batch, window, obs, act)
+    data = synthetic_batch(jax.random.PRNGKey(1), batch, window, obs, act, agent_config)
     update_many = make_update_loop(agent, cfg)
 
     def run(state, key):

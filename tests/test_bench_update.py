@@ -1,0 +1,32 @@
+"""experiments/bench_update.py times the learner on synthetic batches: each batch must hold what
+the learner reads, for the default target (``hindsight`` reads ``action_lag``) and the
+state-augmented baselines (``history``), or the benchmark (``make bench``) breaks."""
+
+import os
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "experiments"))
+import bench_update  # noqa: E402
+
+from d2ac_jax.config import TrainConfig  # noqa: E402
+
+
+@pytest.mark.parametrize("algo", ["d2ac", "sac_aug", "bpql"])
+def test_updates_run_on_the_synthetic_batch_and_move_the_critic(algo):
+    fn, states, keys, _, window = bench_update.compiled_updates(algo, "uniform", 2, 1, 8, [8], obs=3, act=2)
+    before = jax.tree.map(np.asarray, states.critic_params)
+    after = fn(states, keys)
+    assert window == TrainConfig(algo=algo, obs_delay="uniform").window
+    moved = [np.max(np.abs(np.asarray(a) - b)) for a, b in zip(jax.tree.leaves(after.critic_params),
+                                                                jax.tree.leaves(before))]
+    assert max(moved) > 0 and all(np.all(np.isfinite(x)) for x in jax.tree.leaves(after.critic_params))
+
+
+def test_the_credit_return_is_refused_in_one_line():
+    cfg = TrainConfig(obs_delay="uniform", sdr_return="credit", sdr_input="in_flight").agent(3, 2)
+    with pytest.raises(ValueError, match="read a real env's rows"):
+        bench_update.synthetic_batch(jax.random.PRNGKey(0), 4, 14, 3, 2, cfg)
