@@ -111,15 +111,20 @@ def train(out: str, env: str, variant: str, flags: list[str], seeds: int, suffix
     return subprocess.call([sys.executable, "-m", "d2ac_jax.train", *cmd])
 
 
+def single_delay(directory: str, rows: list[dict]) -> str | None:
+    """The delay of a run of one delay (its rows name none; its config's ``obs_delay`` does), else None."""
+    if all("delay" in r for r in rows):
+        return None
+    with open(os.path.join(directory, "config.yaml")) as f:
+        return yaml.safe_load(f)["obs_delay"]
+
+
 def final_returns(directory: str, last: int = 1, upto: int | None = None) -> dict[str, list[float]]:
     """delay -> each seed's return averaged over its ``last`` evaluations (1: the final one) after at
     most ``upto`` updates (None: all)."""
     rows = [r for r in read_jsonl(os.path.join(directory, "eval.jsonl")) if upto is None or r["updates"] <= upto]
     steps = sorted({r["env_steps"] for r in rows})[-last:]
-    alone = None  # a run of one delay: its rows name none, its config does
-    if any("delay" not in r for r in rows):
-        with open(os.path.join(directory, "config.yaml")) as f:
-            alone = yaml.safe_load(f)["obs_delay"]
+    alone = single_delay(directory, rows)
     per: dict[tuple[str, int], list[float]] = {}
     for r in rows:
         if r["env_steps"] in steps:
@@ -230,8 +235,12 @@ def figure(out: str, env: str, variants: list[str], references: dict[str, list[s
     for ax, d in zip(axes, DELAYS):
         for v in have:
             for directory in dirs[v]:
+                rows = read_jsonl(os.path.join(directory, "eval.jsonl"))
+                alone = single_delay(directory, rows)
+                if alone not in (None, d):
+                    continue
                 try:
-                    steps, mean, sem, _ = curve(directory, delay=d)
+                    steps, mean, sem, _ = curve(directory, delay=None if alone else d, rows=rows)
                 except ValueError:  # not this directory's delay
                     continue
                 break

@@ -139,34 +139,55 @@ def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, sdr_d
 TARGET_SCREEN = os.path.join(ROOT, "results", "target_screen")
 
 
+def _regenerate_with_references(tmp_path, source: str, envs: str, variants: str, budget=()):
+    """``sdr_law_study.py --table-only`` on a copy of ``source`` with its references.txt; the copy."""
+    import sdr_law_study
+
+    out = tmp_path / os.path.basename(source)
+    shutil.copytree(source, out)
+    with open(os.path.join(source, "references.txt")) as f:
+        pairs = [line.strip().split("=", 1) for line in f if line.strip()]
+    # Absolute directories, so the copy reads the same runs.
+    references = [a for label, d in pairs for a in ("--reference", f"{label}={os.path.join(ROOT, d)}")]
+    sdr_law_study.main(["--out", str(out), "--envs", envs, "--variants", variants, "--table-only", *references,
+                        *budget])
+    return out
+
+
+def _same_but_references(generated: list[str], committed_path: str) -> None:
+    with open(committed_path) as f:
+        committed = f.read().splitlines()
+    assert [l for l in generated if not l.startswith("Reference")] == \
+        [l for l in committed if not l.startswith("Reference")]
+
+
 @pytest.mark.parametrize("updates", [None, 122400, 204000])
 def test_target_screen_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_docs, updates):
     """``sdr_law_study.py --table-only`` with results/target_screen/references.txt writes the
     committed RESULTS.md (RESULTS_<N>.md at a budget of N updates), and docs/SDR_LAW.md holds the
     rows of the budgets it shows."""
-    import sdr_law_study
-
-    out = tmp_path / "target_screen"
-    shutil.copytree(TARGET_SCREEN, out)
-    with open(os.path.join(TARGET_SCREEN, "references.txt")) as f:
-        pairs = [line.strip().split("=", 1) for line in f if line.strip()]
-    # Absolute directories, so the copy reads the same runs.
-    references = [a for label, d in pairs for a in ("--reference", f"{label}={os.path.join(ROOT, d)}")]
     budget = [] if updates is None else ["--updates", str(updates)]
-    sdr_law_study.main(["--out", str(out), "--envs", "hopper,walker2d", "--variants", "send/fallback",
-                        "--table-only", *references, *budget])
+    out = _regenerate_with_references(tmp_path, TARGET_SCREEN, "hopper,walker2d", "send/fallback", budget)
     name = "RESULTS.md" if updates is None else f"RESULTS_{updates}.md"
     generated = (out / name).read_text().splitlines()
-    with open(os.path.join(TARGET_SCREEN, name)) as f:
-        committed = f.read().splitlines()
-    assert [l for l in generated if not l.startswith("Reference")] == \
-        [l for l in committed if not l.startswith("Reference")]
+    _same_but_references(generated, os.path.join(TARGET_SCREEN, name))
     section = sdr_docs.split("## Crediting each action its own reward", 1)[1].split("\n## ", 1)[0]
     hopper = "\n".join(generated).split("### walker2d")[0]
     rows = _table_after(hopper, "| variant (law/unapplied[/return][/layout][/tag]) |")
     assert len(rows) == 6
     if updates is not None:
         assert all(row in section for row in rows)
+
+
+def test_pendulum_in_flight_table_in_the_docs_is_what_the_runs_give(tmp_path, sdr_docs):
+    """The four-delay pendulum table (single-delay and two-delay runs as references) regenerates
+    as committed, and docs/SDR_LAW.md shows its final-return rows."""
+    source = os.path.join(ROOT, "results", "pendulum_in_flight")
+    out = _regenerate_with_references(tmp_path, source, "pendulum", "hindsight/fallback")
+    generated = (out / "RESULTS.md").read_text().splitlines()
+    _same_but_references(generated, os.path.join(source, "RESULTS.md"))
+    rows = _table_after("\n".join(generated), "| variant (law/unapplied[/return][/layout][/tag]) |")
+    assert len(rows) == 4 and all(row in sdr_docs for row in rows)
 
 
 def test_cpu_sweep_table_in_usage_is_what_the_runs_give(tmp_path):
