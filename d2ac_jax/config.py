@@ -221,7 +221,7 @@ class AgentConfig(LearnerConfig):
 
     @property
     def true_critic(self) -> bool:
-        """Whether the critic scores actions in the true states (``critic_obs: true``): the buffer keeps them."""
+        """Whether the critic scores actions in the true states (``critic_obs: acted``): the buffer keeps them."""
         return self.spec.sdr and self.critic_obs == "acted"
 
     @property

@@ -101,7 +101,7 @@ def transition_row(env_state: AutoResetState, action: jax.Array, next_state: Aut
     ``credit`` target); with ``true_state`` the inner env's own observation and
     in-flight count before and after the step (``true_obs``, ``true_in_flight``,
     ``next_true_obs``, ``next_true_in_flight``: what a critic with
-    ``critic_obs: true`` scores).
+    ``critic_obs: acted`` scores).
     """
     row = {
         "obs": env_state.obs,

@@ -165,13 +165,6 @@ def time_compiled(compiled, state, repeats):
     return statistics.median(times), float(total)
 
 
-def time_env(state, step, action_size, num_envs, steps, repeats):
-    """(compile seconds, median seconds per scan of `steps` steps, reward sum of the last scan)."""
-    compiled, compile_s = compile_rollout(state, step, action_size, num_envs, steps)
-    seconds, total = time_compiled(compiled, state, repeats)
-    return compile_s, seconds, total
-
-
 HEADER = ("| device | jax | matmul precision | env | obs delay | action delay | num envs | steps "
           "| raw steps/s | delayed steps/s | overhead % | raw compile s | delayed compile s |")
 RULE = "|" + "---|" * (HEADER.count("|") - 1)

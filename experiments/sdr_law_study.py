@@ -111,24 +111,26 @@ def train(out: str, env: str, variant: str, flags: list[str], seeds: int, suffix
     return subprocess.call([sys.executable, "-m", "d2ac_jax.train", *cmd])
 
 
-def single_delay(directory: str, rows: list[dict]) -> str | None:
-    """The delay of a run of one delay (its rows name none; its config's ``obs_delay`` does), else None."""
-    if all("delay" in r for r in rows):
-        return None
-    with open(os.path.join(directory, "config.yaml")) as f:
-        return yaml.safe_load(f)["obs_delay"]
+def eval_rows(directory: str) -> list[dict]:
+    """A run's evaluation rows, each naming its delay (a run of one delay names none in its rows:
+    its config's ``obs_delay`` is theirs)."""
+    rows = read_jsonl(os.path.join(directory, "eval.jsonl"))
+    if any("delay" not in r for r in rows):
+        with open(os.path.join(directory, "config.yaml")) as f:
+            delay = yaml.safe_load(f)["obs_delay"]
+        rows = [{"delay": delay, **r} for r in rows]
+    return rows
 
 
 def final_returns(directory: str, last: int = 1, upto: int | None = None) -> dict[str, list[float]]:
     """delay -> each seed's return averaged over its ``last`` evaluations (1: the final one) after at
     most ``upto`` updates (None: all)."""
-    rows = [r for r in read_jsonl(os.path.join(directory, "eval.jsonl")) if upto is None or r["updates"] <= upto]
+    rows = [r for r in eval_rows(directory) if upto is None or r["updates"] <= upto]
     steps = sorted({r["env_steps"] for r in rows})[-last:]
-    alone = single_delay(directory, rows)
     per: dict[tuple[str, int], list[float]] = {}
     for r in rows:
         if r["env_steps"] in steps:
-            per.setdefault((r.get("delay", alone), r["seed"]), []).append(r["return_mean"])
+            per.setdefault((r["delay"], r["seed"]), []).append(r["return_mean"])
     out: dict[str, list[float]] = {}
     for (delay, _), values in sorted(per.items()):
         out.setdefault(delay, []).append(sum(values) / len(values))
@@ -138,7 +140,10 @@ def final_returns(directory: str, last: int = 1, upto: int | None = None) -> dic
 def evaluated_updates(directory: str) -> int:
     """The updates of a run's last evaluation (the budget its cells show), else its summary's updates."""
     done = [r["updates"] for r in read_jsonl(os.path.join(directory, "eval.jsonl")) if "updates" in r]
-    return max(done) if done else json.load(open(os.path.join(directory, "summary.json"))).get("updates", 0)
+    if done:
+        return max(done)
+    with open(os.path.join(directory, "summary.json")) as f:
+        return json.load(f).get("updates", 0)
 
 
 def cell(mean: float, sem: float, bold: bool) -> str:
@@ -235,12 +240,8 @@ def figure(out: str, env: str, variants: list[str], references: dict[str, list[s
     for ax, d in zip(axes, DELAYS):
         for v in have:
             for directory in dirs[v]:
-                rows = read_jsonl(os.path.join(directory, "eval.jsonl"))
-                alone = single_delay(directory, rows)
-                if alone not in (None, d):
-                    continue
                 try:
-                    steps, mean, sem, _ = curve(directory, delay=None if alone else d, rows=rows)
+                    steps, mean, sem, _ = curve(directory, delay=d, rows=eval_rows(directory))
                 except ValueError:  # not this directory's delay
                     continue
                 break
