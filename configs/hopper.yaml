@@ -1,11 +1,10 @@
 # hopper: the official D2AC hyperparameters (shared/paper/official-implementation.md).
-# 1e6 updates at 20 env steps per update (2e7 env steps), as the official
-# 1e6 iterations x sample_batch_size 20; here spread over 4096 parallel envs
-# with 204 updates per vector step (20.08 env steps per update) so one GPU runs
-# it in minutes: a vector step costs about the same at 2560 and 4096 envs
-# (docs/BENCHMARKS.md, paper-scale run). But each env then advances one step per
-# 204 updates, and the curves rise later per update than at 256 x 13
-# (docs/SDR_LAW.md, "Hopper and walker2d"). On a CPU,
+# 1e6 updates at about 20 env steps per update (2e7 env steps), as the official 1e6
+# iterations x sample_batch_size 20: 256 parallel envs x 13 updates per vector step
+# (19.7 env steps per update). A wider layout steps faster but learns less per update: at
+# about 2e5 updates 4096 x 204 trailed 256 x 13 in every cell measured, e.g. hopper under
+# constant 5 1876 against 2984 (default learner), walker2d 1312 against 2646 (the paper's
+# target); docs/SDR_LAW.md, "The default". On a CPU,
 # lower num_envs/updates_per_step together (e.g. --num-envs 20 --set updates_per_step=1),
 # and log_every with them (e.g. --set log_every=4000): it is the chunk the total rounds up to.
 env: hopper
@@ -14,8 +13,8 @@ obs_delay: none
 action_delay: none
 episode_length: 1000
 backend: mjx
-num_envs: 4096
-updates_per_step: 204
+num_envs: 256
+updates_per_step: 13
 total_steps: 20000000
 buffer_size: 1000000
 batch_size: 256
@@ -35,4 +34,4 @@ target_noise_clip: 3.0
 eval_every: 500000
 eval_episodes: 10
 checkpoint_every: 2000000
-log_every: 409600
+log_every: 256000

@@ -101,7 +101,7 @@ class LearnerConfig:
     """Learner hyperparameters, shared by :class:`AgentConfig` and :class:`TrainConfig`.
 
     Defaults are the official D2AC ones but the SDR target's law (``hindsight``; the paper's target
-    and inputs are ``PAPER_SDR``).
+    and inputs are ``PAPER_SDR``); :class:`TrainConfig` also shows the networks the in-flight actions.
     """
 
     algo: str = "d2ac"
@@ -160,10 +160,12 @@ class LearnerConfig:
             raise ConfigError(f"lr_schedule: unknown {self.lr_schedule!r}; choose one of {', '.join(LR_SCHEDULES)}")
         # Inert for algorithms without SDR: the fields' defaults, and the paper's target that
         # their config.yaml files record (so they still load if the default law changes).
-        inert = {tuple(LearnerConfig.__dataclass_fields__[k].default for k in PAPER_SDR), tuple(PAPER_SDR.values())}
-        if not ALGORITHMS[self.algo].sdr and tuple(getattr(self, k) for k in PAPER_SDR) not in inert:
+        # sdr_input is left out: either input is a default (the learner's, the trainer's).
+        keys = [k for k in PAPER_SDR if k != "sdr_input"]
+        inert = {tuple(LearnerConfig.__dataclass_fields__[k].default for k in keys), tuple(PAPER_SDR[k] for k in keys)}
+        if not ALGORITHMS[self.algo].sdr and tuple(getattr(self, k) for k in keys) not in inert:
             with_sdr = ", ".join(name for name, spec in ALGORITHMS.items() if spec.sdr)
-            raise ConfigError(f"{'/'.join(PAPER_SDR)}: {self.algo} has no SDR target; "
+            raise ConfigError(f"{'/'.join(keys)}: {self.algo} has no SDR target; "
                               f"they apply to {with_sdr}")
         _positive(self, "critic_lr", "policy_lr", "alpha_lr", "policy_delay", "td_bound", "target_noise_clip")
         _non_negative(self, "loss_stabiliser")
@@ -250,7 +252,11 @@ class TrainConfig(LearnerConfig):
     buffer_size: int = 1_000_000
     batch_size: int = 256
     warmup_steps: int = 10_000
-    # (the learner's keys come from LearnerConfig)
+    # (the learner's keys come from LearnerConfig, but the trainer's input:) the actions in flight
+    # beside the delayed observation, which makes it Markov under a constant delay: on hopper at
+    # 2.08e5 updates 2983.9 against the paper's input's 683.5 under constant 5 (docs/SDR_LAW.md).
+    # AgentConfig keeps "obs": an embedding caller supplies the history it needs.
+    sdr_input: str = "in_flight"
     # product
     seed: int = 0
     num_seeds: int = 1

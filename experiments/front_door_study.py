@@ -22,6 +22,7 @@ import sys
 import textwrap
 
 import numpy as np
+import yaml
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
@@ -45,13 +46,18 @@ def _plain(value):
 
 def tuned(c: dict) -> str:
     """``key=value`` for each learner hyperparameter in which the run's config differs from its
-    env's ``configs/<env>.yaml`` (with the trainer's defaults), e.g. ``policy_delay=1``; "" when
-    there is no such file."""
+    env's ``configs/<env>.yaml`` over the learner's own defaults (``LearnerConfig``'s: the official
+    ones but the law), e.g. ``policy_delay=1``; "" when there is no such file. The learner's
+    defaults, not the trainer's: a run's label stays the same when a trainer default changes
+    (``sdr_input=in_flight`` names the in-flight input, default or not)."""
     path = os.path.join(os.path.dirname(HERE), "configs", f"{c.get('env')}.yaml")
     if not os.path.exists(path):
         return ""
-    base = dataclasses.asdict(load_yaml(path))
     keys = [f.name for f in dataclasses.fields(LearnerConfig) if f.name not in _NAMED]
+    yaml_config = dataclasses.asdict(load_yaml(path))
+    with open(path) as f:
+        in_file = set(yaml.safe_load(f))
+    base = {k: yaml_config[k] if k in in_file else LearnerConfig.__dataclass_fields__[k].default for k in keys}
     return " ".join(f"{k}={_plain(c[k])}".replace(" ", "") for k in keys
                     if k in c and _plain(c[k]) != _plain(base[k]))
 
@@ -61,8 +67,6 @@ def label(directory: str) -> str:
     (written at its start); an algorithm without an SDR target (or another trainer's, e.g.
     ``brax_sac``), or a run without delays (where every law gives the same target), by its
     name instead of the law. ``key=value``: the hyperparameters changed from ``configs/<env>.yaml``."""
-    import yaml
-
     with open(os.path.join(directory, "config.yaml")) as f:
         c = yaml.safe_load(f)
     algo = c.get("algo", "d2ac")

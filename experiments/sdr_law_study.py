@@ -6,7 +6,7 @@
 
 Each (env, law, unapplied-window handling, return) is ONE training program, its four
 delays x four seeds side by side (``python -m d2ac_jax.train --delays ...``),
-at the configs' wide layout (4096 envs x 204 updates per vector step; another
+at the wide layout (4096 envs x 204 updates per vector step; the configs' is 256x13; another
 with ``--layout NxU``) for 2.04e5 updates per run, evaluated every chunk. Finished run directories
 (``OUT/<env>_<law>_<unapplied>[_nstep][_<layout>][_<tag>]``) are skipped and unfinished ones resumed, so
 the script can be run again after a stop. ``--quick`` is a CPU smoke run.
@@ -14,7 +14,7 @@ the script can be run again after a stop. ``--quick`` is a CPU smoke run.
 The tables (``OUT/RESULTS.md``) give the final evaluation return and the mean
 of each seed's last 3 evaluations, mean +/- s.e.m. over seeds, per env, delay
 and variant, the best within one s.e.m. in bold, and each variant's final
-margin over ``send/fallback`` (the paper's target) against the combined s.e.m.; ``curves_<env>.png`` has one panel per delay.
+margin over ``send/fallback`` (the paper's target; another with ``--baseline``) against the combined s.e.m.; ``curves_<env>.png`` has one panel per delay.
 """
 
 from __future__ import annotations
@@ -176,7 +176,8 @@ def returns_of(directories: list[str], last: int = 1, upto: int | None = None) -
 def stats_table(header: str, dirs: dict[str, list[str]], stats: dict, upto: int | None = None) -> list[str]:
     """One markdown table: a row per variant, ``mean ± sem`` per delay, bold within one s.e.m. of the best.
 
-    A row is unfinished when a run of it stopped before its end (or before ``upto`` updates)."""
+    A row is unfinished when a run of it stopped before its end; with ``upto``, a row whose runs
+    ended (finished) before ``upto`` updates names its budget."""
     have = list(dirs)
     lines = [f"| {header} | " + " | ".join(DELAYS) + " |", "|---|" + "---|" * len(DELAYS)]
     for v in have:
@@ -190,14 +191,14 @@ def stats_table(header: str, dirs: dict[str, list[str]], stats: dict, upto: int 
             m, s = stats[v][d]
             row.append(cell(m, s, m >= best - best_sem))
         steps = min(evaluated_updates(x) for x in dirs[v])
-        done = all(finished(x) for x in dirs[v]) if upto is None else steps >= upto
-        lines.append(f"| {v}{'' if done else f' (unfinished, {steps} updates)'} | "
-                     + " | ".join(row) + " |")
+        ended = all(finished(x) for x in dirs[v])
+        short = "" if (ended if upto is None else steps >= upto) else f"{'' if ended else 'unfinished, '}{steps} updates"
+        lines.append(f"| {v}{f' ({short})' if short else ''} | " + " | ".join(row) + " |")
     return lines
 
 
 def table(out: str, envs: list[str], variants: list[str], references: dict[str, list[str]],
-          upto: int | None = None) -> str:
+          upto: int | None = None, baseline: str = BASELINE) -> str:
     lines = []
     for env in envs:
         dirs = run_dirs(out, env, variants, references)
@@ -210,7 +211,7 @@ def table(out: str, envs: list[str], variants: list[str], references: dict[str, 
                   ""]
         lines += [f"Mean of each seed's last {LATE} evaluations:", "",
                   *stats_table(f"variant, last {LATE}", dirs, late, upto)]
-        base = BASELINE if BASELINE in have else next((v for v in have if v.startswith(BASELINE + " ")), None)
+        base = baseline if baseline in have else next((v for v in have if v.startswith(baseline + " ")), None)
         if base is not None:
             lines += ["", f"Final return's margin over {base} (difference of means / combined s.e.m.; "
                       "> 1: ahead):", "", "| variant | " + " | ".join(DELAYS) + " |", "|---|" + "---|" * len(DELAYS)]
@@ -219,7 +220,10 @@ def table(out: str, envs: list[str], variants: list[str], references: dict[str, 
                     continue
                 row = []
                 for d in DELAYS:
-                    (m, s), (mb, sb) = stats[v].get(d, (math.nan, 0)), stats[base].get(d, (math.nan, 0))
+                    if d not in stats[v] or d not in stats[base]:
+                        row.append("-")
+                        continue
+                    (m, s), (mb, sb) = stats[v][d], stats[base][d]
                     row.append(f"{m - mb:+.0f} ({(m - mb) / max(math.hypot(s, sb), 1e-9):+.1f})")
                 lines.append(f"| {v} | " + " | ".join(row) + " |")
         lines += ["", f"![learning curves]({f'curves_{env}.png'})", ""]
@@ -238,7 +242,7 @@ def figure(out: str, env: str, variants: list[str], references: dict[str, list[s
         return
     fig, axes = plt.subplots(1, len(DELAYS), figsize=(4 * len(DELAYS), 3.2), sharey=True)
     for ax, d in zip(axes, DELAYS):
-        for v in have:
+        for i, v in enumerate(have):  # a variant keeps its colour in panels where another has no runs
             for directory in dirs[v]:
                 try:
                     steps, mean, sem, _ = curve(directory, delay=d, rows=eval_rows(directory))
@@ -247,12 +251,16 @@ def figure(out: str, env: str, variants: list[str], references: dict[str, list[s
                 break
             else:
                 continue
-            ax.plot(steps, mean, label=v)
-            ax.fill_between(steps, mean - sem, mean + sem, alpha=0.2)
+            ax.plot(steps, mean, label=v, color=f"C{i % 10}")
+            ax.fill_between(steps, mean - sem, mean + sem, alpha=0.2, color=f"C{i % 10}")
         ax.set_title(f"{env}, {d}")
         ax.set_xlabel("env steps")
     axes[0].set_ylabel("eval return (mean ± s.e.m.)")
-    axes[-1].legend(fontsize=7)
+    handles = {}  # every variant once, also one without runs in the last panel
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    axes[-1].legend(list(handles.values()), list(handles), fontsize=7)
     fig.tight_layout()
     fig.savefig(os.path.join(out, f"curves_{env}.png"), dpi=90)
     plt.close(fig)
@@ -277,6 +285,9 @@ def main(argv=None) -> int:
     parser.add_argument("--updates", type=int, metavar="N",
                         help="tables at a budget: each run's evaluations up to N updates (RESULTS_<N>.md; "
                              "a run that stopped short of N is marked unfinished)")
+    parser.add_argument("--baseline", default=BASELINE, metavar="LABEL",
+                        help=f"the variant or reference label the margin table compares with (default {BASELINE}, "
+                             "the paper's target)")
     parser.add_argument("train_flags", nargs="*", help="after --: more flags for d2ac_jax.train, after the layout's "
                                                        "(e.g. -- --set critic_lr=3e-4); needs --tag")
     args = parser.parse_args(argv)
@@ -302,7 +313,7 @@ def main(argv=None) -> int:
         name.split("_", 1)[1].replace("_", "/") for name in os.listdir(args.out)
         if os.path.isdir(os.path.join(args.out, name)) and name.split("_", 1)[0] in envs})
     upto = args.updates
-    body = table(args.out, envs, all_variants, references, upto)  # first: it refuses a delay found in two parts
+    body = table(args.out, envs, all_variants, references, upto, args.baseline)  # first: it refuses a delay found in two parts
     if upto is None:
         for env in envs:
             figure(args.out, env, all_variants, references)

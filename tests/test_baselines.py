@@ -51,14 +51,19 @@ def test_history_lengths_and_windows(obs_delay, action_delay):
     expected = {  # algo: (actor history, critic history, history_size, window)
         "sac_aug": (m, m, m, 1),
         "bpql": (d, 0, m if d > 0 else 0, d + 1),
-        "d2ac": (0, 0, 0, m + 1), "sac_sdr": (0, 0, 0, m + 1),
+        # the trainer's default input: the in-flight actions, up to the max total delay's worth
+        "d2ac": (m, m, m, m + 1), "sac_sdr": (m, m, m, m + 1),
         "dsac": (0, 0, 0, 1), "sac": (0, 0, 0, 1),
     }
     assert set(expected) == set(ALGORITHMS)
     for algo, (actor, critic, size, window) in expected.items():
         cfg = small_config(algo=algo, obs_delay=obs_delay, action_delay=action_delay)
-        assert history_lengths(ALGORITHMS[algo], total) == (actor, critic), algo
+        assert history_lengths(ALGORITHMS[algo], total, cfg.sdr_input) == (actor, critic), algo
         assert (cfg.history_size, cfg.window) == (size, window), algo
+        if ALGORITHMS[algo].sdr:  # the paper's input: the delayed observation alone
+            paper = cfg.replace(sdr_input="obs")
+            assert history_lengths(ALGORITHMS[algo], total, "obs") == (0, 0), algo
+            assert (paper.history_size, paper.window) == (0, m + 1), algo
         agent = cfg.agent(4, 2)
         assert (agent.history_size, agent.actor_history, agent.critic_history) == (size, actor, critic), algo
         if ALGORITHMS[algo].aligned_critic:  # BPQL: one-hot at its look-ahead d, the window's last index
@@ -80,8 +85,9 @@ def test_bpql_rounds_a_small_mean_delay_to_no_history(tmp_path):
 
 @pytest.mark.parametrize("obs_delay,action_delay", [("constant:3", "none"), ("gamma", "constant:1")])
 def test_buffer_fields(obs_delay, action_delay):
-    """Only the augmented algorithms store ``history`` ([rows, envs, M, act]); M matches the env's.
-    The SDR ones store the stamps their default (hindsight) target reads."""
+    """The augmented algorithms store ``history`` ([rows, envs, M, act]); M matches the env's.
+    The SDR ones store the stamps their default (hindsight) target reads, and with the default
+    in-flight input the history and each row's in-flight count; with the paper's input neither."""
     m, _ = joint_stats(obs_delay, action_delay)
     for algo in ALGORITHMS:
         cfg = small_config(algo=algo, obs_delay=obs_delay, action_delay=action_delay)
@@ -93,7 +99,10 @@ def test_buffer_fields(obs_delay, action_delay):
             assert set(data) == base | {"history"}, algo
             assert data["history"].shape == (cfg.buffer_rows, cfg.num_envs, m, 2), algo
         elif ALGORITHMS[algo].sdr:
-            assert set(data) == base | {"action_lag"}, algo
+            assert set(data) == base | {"action_lag", "history", "in_flight"}, algo
+            assert data["history"].shape == (cfg.buffer_rows, cfg.num_envs, m, 2), algo
+            paper = jax.eval_shape(make_train(cfg.replace(sdr_input="obs")).init, jax.random.key(0)).buffer.data
+            assert set(paper) == base | {"action_lag"}, algo
         else:
             assert set(data) == base, algo
 

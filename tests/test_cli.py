@@ -771,7 +771,7 @@ def test_quickstart_config_is_what_make_train_runs():
 
 
 @pytest.mark.parametrize("overrides,slots", [
-    # hopper.yaml: chunks of 100 iterations (409,600 env steps), an evaluation due every
+    # hopper at 4096 x 204: chunks of 100 iterations (409,600 env steps), an evaluation due every
     # ceil(500,000 / 409,600) = 2 chunks; undelayed episodes last at most 1,001 agent steps,
     # 11 chunks, so ceil(11 / 2) = 6 evaluations overlap.
     ({}, 6),
@@ -782,7 +782,8 @@ def test_quickstart_config_is_what_make_train_runs():
     ({"eval_slots": 3}, 3),  # as asked
 ])
 def test_eval_slots_are_the_evaluations_that_can_overlap(overrides, slots):
-    cfg = config_lib.load_yaml(os.path.join(REPO, "configs", "hopper.yaml")).replace(**overrides)
+    wide = {"num_envs": 4096, "updates_per_step": 204, "log_every": 409_600}  # many chunks per episode
+    cfg = config_lib.load_yaml(os.path.join(REPO, "configs", "hopper.yaml")).replace(**{**wide, **overrides})
     horizon = cfg.episode_length + 1 + sum(int(d.split(":")[1]) for d in (cfg.obs_delay, cfg.action_delay)
                                            if d != "none")
     assert Schedule.of(cfg).eval_slots(cfg, horizon) == slots

@@ -113,6 +113,33 @@ def test_constant_reward_fixed_point_is_one_over_one_minus_gamma(obs_delay, file
     assert np.max(np.abs(np.asarray(paper) - v)) > 0.5
 
 
+def test_default_target_under_a_constant_delay_counts_one_reward_in_d_steps(constant_run):
+    """docs/DESIGN.md ("The input"): under constant d the default target (hindsight, one reward)
+    reads a_t's window at row d and bootstraps with gamma^d, so a reward of 1 per step has the
+    fixed point 1 / (1 - gamma^d) (at gamma 0.99 and d = 5: 20.4, not the 100 of every reward
+    counted once)."""
+    env, run = constant_run
+    d = 5
+    rows = run(jax.random.PRNGKey(0), *env.env.padded_pmfs(f"constant:{d}", "none"))
+    starts, win = windows(rows, d + 1)
+    steady = starts >= 2 * d  # after the rows that show the reset observation again (reward 0)
+    lag = jnp.asarray(win["action_lag"][steady])
+    mass = np.asarray(jax.vmap(jax.vmap(sdr.hindsight_mass, in_axes=1))(lag))  # [S, N, d + 1]
+    np.testing.assert_array_equal(mass.argmax(-1), d)
+    np.testing.assert_array_equal(mass.sum(-1), 1.0)
+    v = 1.0 / (1.0 - GAMMA ** d)
+    reward = np.moveaxis(win["reward"][steady], 1, -1)  # [S, N, d + 1]
+    terminal = np.moveaxis(win["terminal"][steady], 1, -1)
+    targets = jax.vmap(jax.vmap(lambda r, t: sdr.step_targets(r, t, jnp.full_like(r, v), GAMMA)))(
+        jnp.asarray(reward), jnp.asarray(terminal))
+    np.testing.assert_allclose(np.sum(mass * np.asarray(targets), -1), v, rtol=1e-6)
+    # ... and 1 / (1 - gamma) is not its fixed point: a target at that value falls below it
+    full = 1.0 / (1.0 - GAMMA)
+    at_full = jax.vmap(jax.vmap(lambda r, t: sdr.step_targets(r, t, jnp.full_like(r, full), GAMMA)))(
+        jnp.asarray(reward), jnp.asarray(terminal))
+    assert np.all(np.sum(mass * np.asarray(at_full), -1) < full - 1.0)
+
+
 @pytest.fixture(scope="module")
 def counter_run():
     """CounterEnv with rings for every setting below (no episode ends): one compiled rollout."""

@@ -55,7 +55,10 @@ def test_point_undelayed_matches_hand_rollout(point):
     want = np.zeros(episodes)
     for _ in range(length):
         obs = jnp.asarray(np.concatenate([pos, goal], axis=1), jnp.float32)
-        action = np.asarray(trainer.agent.act_deterministic(params, obs), np.float64)
+        # Undelayed, no action is in flight: the default input's history slots are all masked.
+        history = jnp.zeros((episodes, trainer.config.history_size, 2))
+        action = np.asarray(trainer.agent.act_deterministic(params, obs, history, jnp.zeros(episodes, jnp.int32)),
+                            np.float64)
         pos = np.clip(pos + 0.1 * np.clip(action, -1, 1), -1.5, 1.5)
         want -= np.linalg.norm(pos - goal, axis=1)
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)

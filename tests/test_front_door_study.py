@@ -185,9 +185,14 @@ def test_rows_name_the_hyperparameters_changed_from_the_env_config(tmp_path):
     changes two of them says so, and one that keeps the file's values carries no tag."""
     with open(os.path.join(ROOT, "configs", "hopper.yaml")) as f:
         hopper = {**yaml.safe_load(f), "obs_delay": "uniform", "sdr_law": "hindsight"}
-    assert _labelled(tmp_path / "a", **hopper) == "hindsight/fallback 4096x204"
+    layout = f"{hopper['num_envs']}x{hopper['updates_per_step']}"
+    assert _labelled(tmp_path / "a", **hopper) == f"hindsight/fallback {layout}"
     changed = {**hopper, "algo": "sac", "hidden": [256, 256], "policy_delay": 1}
-    assert _labelled(tmp_path / "b", **changed) == "sac 4096x204 hidden=[256,256] policy_delay=1"
+    assert _labelled(tmp_path / "b", **changed) == f"sac {layout} hidden=[256,256] policy_delay=1"
+    # The in-flight input is named whether or not it is the trainer's default (a label of a run
+    # does not change with the defaults); the paper's input is the learner's own default.
+    assert _labelled(tmp_path / "c", **hopper, sdr_input="in_flight") == f"hindsight/fallback {layout} sdr_input=in_flight"
+    assert _labelled(tmp_path / "d", **hopper, sdr_input="obs") == f"hindsight/fallback {layout}"
 
 
 def test_an_undelayed_run_is_named_by_its_algorithm_not_a_law(tmp_path):

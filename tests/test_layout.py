@@ -46,7 +46,7 @@ def test_gpu_config_on_cpu_gets_the_cpu_layout(on):
             assert cfg.to_dict()[key] == value, key
     assert (cfg.obs_delay, cfg.num_seeds) == ("gamma", 8)
     lines = [line for line in err.splitlines() if line.startswith("note:")]
-    assert len(lines) == 1 and "CPU" in lines[0] and "4096 envs x 204" in lines[0]
+    assert len(lines) == 1 and "CPU" in lines[0] and "20,000,000 env steps per seed" in lines[0]
     for text in ("num_envs=16", "updates_per_step=1", "total_steps=100,000", "log_every=5,008"):
         assert text in lines[0]
 
@@ -61,7 +61,7 @@ def test_other_platforms_leave_the_config_alone(on, platform):
 def test_flags_win(on):
     cfg, err = on(["--env", "reacher", "--num-envs", "64", "--total-steps", "30000", "--eval-every", "7000"])
     assert (cfg.num_envs, cfg.total_steps, cfg.eval_every) == (64, 30_000, 7000)
-    # The rest follow: 64 / (4096 / 204) = 3.19 -> 3 updates; 30000 / 20 = 1500 -> 1536 (24 x 64).
+    # The rest follow: 64 / (256 / 13) = 3.25 -> 3 updates; 30000 / 20 = 1500 -> 1536 (24 x 64).
     assert (cfg.updates_per_step, cfg.log_every) == (3, 1536)
     assert "num_envs=" not in err and "total_steps=" not in err and "eval_every=" not in err
 
@@ -78,13 +78,14 @@ def test_user_config_file_keys_win(on, tmp_path):
     official = yaml.safe_load(open(REACHER))
     own.write_text(yaml.safe_dump({**official, "total_steps": 300_000}))
     cfg, err = on(["--config", str(own)])
-    # Their file names every layout key, so all of it is theirs: even the 4096 envs.
+    # Their file names every layout key, so all of it is theirs: even the 2e7 env steps.
     assert cfg == load_yaml(str(own))
     assert "note:" not in err
     partial = tmp_path / "partial.yaml"
     partial.write_text(yaml.safe_dump({k: v for k, v in official.items() if k != "num_envs"}))
     cfg, err = on(["--config", str(partial)])
-    assert cfg.num_envs == 16 and cfg.updates_per_step == 204 and cfg.total_steps == 20_000_000
+    assert cfg.num_envs == 16 and cfg.updates_per_step == official["updates_per_step"] == 13
+    assert cfg.total_steps == 20_000_000
     assert "num_envs=16" in err
 
 
@@ -126,10 +127,16 @@ def test_dry_run_shows_the_cpu_layout(monkeypatch, capsys, tmp_path):
     assert sum(line.startswith("note: the devices are CPUs") for line in err.splitlines()) == 1
 
 
-def test_the_note_says_which_limit_the_layout_is_over(on):
-    """A GPU config is "GPU-sized"; an env without a config (the defaults' 20 envs) is only too long."""
-    _, err = on(["--env", "reacher"])
+def test_the_note_says_which_limit_the_layout_is_over(on, tmp_path):
+    """A config of more envs than a CPU takes is "GPU-sized"; one of few envs (reacher's 256, the
+    defaults' 20 when an env has no config) is only too long."""
+    wide = tmp_path / "wide.yaml"
+    wide.write_text(yaml.safe_dump({"env": "reacher", "num_envs": 4096, "updates_per_step": 204}))
+    _, err = on(["--config", str(wide)])
     assert "the config's layout is GPU-sized (4096 envs x 204 updates per vector step, over 256 envs;" in err
+    _, err = on(["--env", "reacher"])
+    assert "GPU-sized" not in err
+    assert "the config's layout is too long for a CPU (20,000,000 env steps per seed, over 2,000,000)" in err
     _, err = on(["--env", "point"])  # no configs/point.yaml: TrainConfig's defaults
     assert "GPU-sized" not in err and "20 envs" not in err
     assert "the default layout is too long for a CPU (20,000,000 env steps per seed, over 2,000,000)" in err

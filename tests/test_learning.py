@@ -34,7 +34,8 @@ def config(algo: str, obs_delay: str) -> TrainConfig:
 
 
 def episode_returns(policy, key, obs_delay: str) -> np.ndarray:
-    """Return of the first episode of each of ``EVAL_ENVS`` delayed envs under ``policy(obs, key)``."""
+    """Return of the first episode of each of ``EVAL_ENVS`` delayed envs under ``policy(obs, key, info)``
+    (``info``: the env's, whose ``action_history`` and ``in_flight`` the default input reads)."""
     env = make_env("point", obs_delay=obs_delay, episode_length=EPISODE_LENGTH, num_envs=EVAL_ENVS)
     steps = EPISODE_LENGTH + env.obs_delay.max_delay + 1  # the end reaches the agent with the delay
 
@@ -44,7 +45,7 @@ def episode_returns(policy, key, obs_delay: str) -> np.ndarray:
 
         def step(carry, k):
             state, ret, alive = carry
-            state = env.step(state, policy(state.obs, k))
+            state = env.step(state, policy(state.obs, k, state.info))
             ret = ret + alive * state.reward
             return (state, ret, alive * (1.0 - state.done)), state.done
 
@@ -57,12 +58,13 @@ def episode_returns(policy, key, obs_delay: str) -> np.ndarray:
     return np.asarray(ret)
 
 
-def random_policy(obs, key):
+def random_policy(obs, key, info):
+    del info
     return jax.random.uniform(key, (obs.shape[0], 2), minval=-1.0, maxval=1.0)
 
 
-def greedy_policy(obs, key):
-    del key
+def greedy_policy(obs, key, info):
+    del key, info
     return jnp.clip((obs[:, 2:] - obs[:, :2]) / 0.1, -1.0, 1.0)  # the env moves 0.1 * action per step
 
 
@@ -85,7 +87,8 @@ def train_and_evaluate(algo: str, obs_delay: str):
     assert all(np.isfinite(float(v)) for k, v in metrics.items() if k not in ("episode_return", "episode_length"))
 
     policy_params = state.agent.policy_params
-    trained = episode_returns(lambda obs, key: trainer.agent.act_deterministic(policy_params, obs),
+    trained = episode_returns(lambda obs, key, info: trainer.agent.act_deterministic(
+        policy_params, obs, info["action_history"], info["in_flight"]),
                               jax.random.key(123), obs_delay).mean()
     random_ret, greedy_ret = baselines(obs_delay)
     print(f"{algo} ({obs_delay}): random {random_ret:.1f}, greedy {greedy_ret:.1f}, trained {trained:.1f} "

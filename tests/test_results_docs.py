@@ -11,11 +11,13 @@ import shutil
 import sys
 
 import pytest
+import yaml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "results", "paper")
 sys.path.insert(0, os.path.join(ROOT, "experiments"))
 import paper_table  # noqa: E402
+from d2ac_jax import config as config_lib  # noqa: E402
 
 
 def _without_command(text: str) -> str:
@@ -139,7 +141,7 @@ def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, sdr_d
 TARGET_SCREEN = os.path.join(ROOT, "results", "target_screen")
 
 
-def _regenerate_with_references(tmp_path, source: str, envs: str, variants: str, budget=()):
+def _regenerate_with_references(tmp_path, source: str, envs: str, variants: str, budget=(), extra=()):
     """``sdr_law_study.py --table-only`` on a copy of ``source`` with its references.txt; the copy."""
     import sdr_law_study
 
@@ -150,7 +152,7 @@ def _regenerate_with_references(tmp_path, source: str, envs: str, variants: str,
     # Absolute directories, so the copy reads the same runs.
     references = [a for label, d in pairs for a in ("--reference", f"{label}={os.path.join(ROOT, d)}")]
     sdr_law_study.main(["--out", str(out), "--envs", envs, "--variants", variants, "--table-only", *references,
-                        *budget])
+                        *budget, *extra])
     return out
 
 
@@ -177,6 +179,31 @@ def test_target_screen_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_d
     assert len(rows) == 6
     if updates == 204000:  # the budget the docs show (122,400's is linked)
         assert all(row in section for row in rows)
+
+
+def test_default_screen_table_in_the_docs_is_what_the_runs_give(tmp_path, sdr_docs):
+    """The default's hopper screen (results/default_screen, 2.08e5 updates) regenerates as committed,
+    docs/SDR_LAW.md's section shows its final-return rows, and its first row, the default, is above
+    the paper's D2AC in every cell (what the section says)."""
+    source = os.path.join(ROOT, "results", "default_screen")
+    out = _regenerate_with_references(tmp_path, source, "hopper", "hindsight/fallback", ["--updates", "208000"],
+                                      ["--baseline", "hindsight/obs 4096x204"])
+    generated = (out / "RESULTS_208000.md").read_text().splitlines()
+    _same_but_references(generated, os.path.join(source, "RESULTS_208000.md"))
+    rows = _table_after("\n".join(generated), "| variant (law/unapplied[/return][/layout][/tag]) |")
+    section = sdr_docs.split("## The default: in-flight input at 256 x 13", 1)[1].split("\n## ", 1)[0]
+    assert len(rows) == 8 and all(row in section for row in rows)
+    default = rows[0].split(" | ")
+    assert default[0] == "| hindsight/in_flight 256x13"
+    finals = [float(c.strip("* |").split(" ± ")[0]) for c in default[1:]]
+    paper = [paper_table.PAPER[("hopper", d)]["d2ac"][0] for d in ("gamma", "uniform", "double_gaussian", "constant:5")]
+    assert all(f > p for f, p in zip(finals, paper)), (finals, paper)
+    # The runs are the default's learner keys (but the budget and layout flags they were given).
+    with open(os.path.join(source, "runs", "hopper_hindsight_in_flight_256x13_c5_uniform", "config.yaml")) as f:
+        run = yaml.safe_load(f)
+    defaults = config_lib.load_yaml(os.path.join(ROOT, "configs", "hopper.yaml"))
+    for key in ("sdr_law", "sdr_unapplied", "sdr_return", "sdr_input", "critic_obs", "num_envs", "updates_per_step"):
+        assert run[key] == getattr(defaults, key), key
 
 
 def test_pendulum_in_flight_table_in_the_docs_is_what_the_runs_give(tmp_path, sdr_docs):
@@ -229,6 +256,44 @@ def test_long_run_tables_in_the_docs_are_what_the_runs_give(tmp_path, sdr_docs):
         rows = _table_after(generated, "| run (law/unapplied layout) |")
         if shown:
             assert len(rows) >= 2 and all(row in sdr_docs for row in rows)
+
+
+def _section(text: str, title: str) -> str:
+    """The text of the ``## title`` section, up to the next ``## ``."""
+    return text.split(f"\n## {title}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_env_throughput_table_in_benchmarks_is_the_json():
+    """docs/BENCHMARKS.md's "Env throughput per task" table holds results/benchmarks/env_throughput.json:
+    one row per env, a column of delayed env steps/s per batch size, then the compile seconds in
+    the header's order, each cell as the JSON's number; its provenance line names the command and
+    the code commit."""
+    import json
+
+    with open(os.path.join(ROOT, "results", "benchmarks", "env_throughput.json")) as f:
+        source = json.load(f)["sources"]["A"]
+    with open(os.path.join(ROOT, "docs", "BENCHMARKS.md")) as f:
+        section = _section(f.read(), "Env throughput per task")
+    lines = section.splitlines()
+    header = next(k for k, line in enumerate(lines) if line.startswith("| env |"))
+    cells = [c.strip() for c in lines[header].strip("|").split("|")]
+    sizes = [int(c.removesuffix(" envs")) for c in cells[1:-1]]
+    compile_sizes = [int(n) for n in re.fullmatch(r"compile s \(([\d / ]+)\)", cells[-1]).group(1).split(" / ")]
+    table = {}
+    for row in _rows_below(lines, header):
+        env, *rates, compiles = [c.strip() for c in row.strip("|").split("|")]
+        assert len(rates) == len(sizes)
+        for n, rate in zip(sizes, rates):
+            table.setdefault((env, n), {})["delayed_env_steps_per_s"] = int(rate.replace(",", ""))
+        for n, seconds in zip(compile_sizes, compiles.split(" / "), strict=True):
+            table.setdefault((env, n), {})["delayed_compile_s"] = float(seconds)
+    rows = {(r["env"], r["num_envs"]): {k: r[k] for k in ("delayed_env_steps_per_s", "delayed_compile_s")}
+            for r in source["rows"]}
+    assert len(rows) == 12 and table == rows
+    provenance = next(line for line in lines if line.startswith("- A: "))
+    assert f"`{source['provenance']['command']}`" in provenance
+    assert f"code `{source['provenance']['commit']}`" in provenance
+    assert source["provenance"]["date"] in provenance
 
 
 def _cells(line: str) -> int:
