@@ -1,10 +1,10 @@
 # hopper: the official D2AC hyperparameters (shared/paper/official-implementation.md).
 # 1e6 updates at about 20 env steps per update (2e7 env steps), as the official 1e6
 # iterations x sample_batch_size 20: 256 parallel envs x 13 updates per vector step
-# (19.7 env steps per update). A wider layout steps faster but learns less per update: at
-# about 2e5 updates 4096 x 204 trailed 256 x 13 in every cell measured, e.g. hopper under
-# constant 5 1876 against 2984 (default learner), walker2d 1312 against 2646 (the paper's
-# target); docs/SDR_LAW.md, "The default". On a CPU,
+# (19.7 env steps per update). A wider layout steps faster but can learn less per update: at
+# about 2e5 updates 4096 x 204 trailed 256 x 13 on hopper with the in-flight input (constant 5
+# 1876 against 2984, uniform 2391 against 2858) and on walker2d with the paper's target in all
+# four delays (constant 5 1312 against 2646); docs/SDR_LAW.md, "The default". On a CPU,
 # lower num_envs/updates_per_step together (e.g. --num-envs 20 --set updates_per_step=1),
 # and log_every with them (e.g. --set log_every=4000): it is the chunk the total rounds up to.
 env: hopper

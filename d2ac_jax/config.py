@@ -16,7 +16,7 @@ from typing import Any, Mapping
 
 from d2ac_jax import delays as delays_lib
 
-__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnerConfig", "AgentConfig", "TrainConfig", "ConfigError", "from_dict", "load_yaml",
+__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnerConfig", "AgentConfig", "TrainConfig", "ConfigError", "from_dict", "load_yaml", "load_run_config",
            "apply_overrides"]
 
 
@@ -122,7 +122,8 @@ class LearnerConfig:
     # observations): "float32", or "bfloat16" to halve its activation traffic. A speed knob
     # that changes the targets' rounding (about 3 significant digits); parameters stay float32.
     target_dtype: str = "float32"
-    # hindsight, not the paper's send: 2950 against 1431 on the front door at 1e6 updates (docs/SDR_LAW.md)
+    # hindsight, not the paper's send: 2950 against 1431 on hopper under the uniform delay at 1e6
+    # updates (4096 x 204, the observation alone; docs/SDR_LAW.md)
     sdr_law: str = "hindsight"
     sdr_unapplied: str = "fallback"
     sdr_return: str = "single"
@@ -254,7 +255,8 @@ class TrainConfig(LearnerConfig):
     warmup_steps: int = 10_000
     # (the learner's keys come from LearnerConfig, but the trainer's input:) the actions in flight
     # beside the delayed observation, which makes it Markov under a constant delay: on hopper at
-    # 2.08e5 updates 2983.9 against the paper's input's 683.5 under constant 5 (docs/SDR_LAW.md).
+    # 2.04e5 updates (4096 x 204) 1876.3 against the observation alone's 789.4 under constant 5
+    # (docs/SDR_LAW.md).
     # AgentConfig keeps "obs": an embedding caller supplies the history it needs.
     sdr_input: str = "in_flight"
     # product
@@ -528,6 +530,13 @@ def load_yaml(path: str, base: TrainConfig | None = None) -> TrainConfig:
         return from_dict(values, base)
     except ConfigError as e:
         raise ConfigError(f"{path}: {e}") from None
+
+
+def load_run_config(path: str) -> TrainConfig:
+    """A run directory's ``config.yaml``. A key the file lacks was added after the run started, when
+    the code trained the paper's target and input: such keys read as ``PAPER_SDR``, not as today's
+    defaults, so that a resumed or rendered run rebuilds the networks and state it saved."""
+    return load_yaml(path, base=TrainConfig(**PAPER_SDR))
 
 
 def apply_overrides(config: TrainConfig, overrides: list[str]) -> TrainConfig:

@@ -1,7 +1,7 @@
 """CPU-sized run layouts: what a run on a CPU trains when the user did not say.
 
-The configs in ``configs/`` carry the GPU layout of the official runs (for
-hopper 4096 envs x 204 updates per vector step, 2e7 env steps): days on two
+The configs in ``configs/`` carry a GPU layout of the official runs (for
+hopper 256 envs x 13 updates per vector step, 2e7 env steps): days on two
 CPU cores. On a CPU, :func:`fit_platform` replaces the layout keys the user
 did not set (by flag, ``--set`` or their own ``--config`` file) with a CPU
 layout, and says so in one line. The algorithm's hyperparameters (networks,
@@ -34,7 +34,7 @@ CPU_NUM_ENVS = 16
 # the CPU task that learns in that kind of time.
 CPU_TOTAL_STEPS = 100_000
 CPU_CHUNKS, CPU_EVALS, CPU_CHECKPOINTS = 20, 10, 2  # per run: progress lines, evaluations, checkpoints
-# Above either, a layout is taken for a GPU one (the official configs: 4096 envs, 2e7 steps).
+# Above either, a layout is taken for a GPU one (the MuJoCo configs: 256 envs, 2e7 steps).
 CPU_MAX_ENVS = 256
 CPU_MAX_TOTAL_STEPS = 2_000_000
 
@@ -78,7 +78,7 @@ def cpu_layout(cfg, chosen: Collection[str] = (), base=None) -> dict:
     """The CPU layout for ``cfg``: ``{key: value}`` for the keys of ``LAYOUT_KEYS`` not in ``chosen``.
 
     ``num_envs`` 16; ``updates_per_step`` keeps the config's env steps per
-    update (``num_envs / updates_per_step``, 20.1 for the official 4096 x 204)
+    update (``num_envs / updates_per_step``, 19.7 for the configs' 256 x 13)
     at the new ``num_envs``, at least one; ``total_steps`` 1e5 env steps per
     seed (``base``: the config file's own config, before flags and
     ``--set``, whose ratio it keeps; default ``cfg``); ``log_every`` a 20th of it (whole vector steps), ``eval_every`` a

@@ -72,7 +72,7 @@ def load_run(run_dir: str, step: int | None = None):
     path = os.path.join(run_dir, "config.yaml")
     if not os.path.isfile(path):
         raise RenderError(f"{run_dir}: no config.yaml there; is it a d2ac-jax run directory?")
-    cfg = config_lib.load_yaml(path)
+    cfg = config_lib.load_run_config(path)
     if not renderable(cfg.env):
         raise RenderError(f"{run_dir}: env {cfg.env!r} has no brax System (env.sys) or view() for brax's viewer "
                           f"to draw; render runs of the MuJoCo envs (hopper, walker2d, ant, humanoid, reacher, "

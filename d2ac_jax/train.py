@@ -147,7 +147,7 @@ def _resolve_config(args):
         saved = os.path.join(args.resume, "config.yaml")
         if not os.path.isfile(saved):
             raise UsageError(f"--resume {args.resume}: no config.yaml there; is it a d2ac-jax run directory?")
-        base = config_lib.load_yaml(saved)
+        base = config_lib.load_run_config(saved)
         cfg = config_lib.apply_overrides(config_lib.from_dict(flags, base), args.set)
         changed = sorted(k for k in base.to_dict() if getattr(cfg, k) != getattr(base, k) and k not in RESUMABLE_KEYS)
         if changed:

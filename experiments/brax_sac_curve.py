@@ -22,7 +22,7 @@ share one program, so a persistent XLA cache (``--compile-cache``) spares every 
 most of its compile.
 
 Defaults: brax's SAC networks (2 x 256 ReLU) with normalised observations (brax's own default is
-raw) and rate 3e-4, at the front door's layout (4096 envs x 204 updates per vector step, 10,000
+raw) and rate 3e-4, at the wide layout (4096 envs x 204 updates per vector step, 10,000
 warm-up steps) for half its budget, 1e7 env steps (about 5e5 updates); 10 deterministic evaluation
 episodes.
 """

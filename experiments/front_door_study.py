@@ -27,7 +27,7 @@ import yaml
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
-from d2ac_jax.config import ALGORITHMS, LearnerConfig, load_yaml  # noqa: E402
+from d2ac_jax.config import ALGORITHMS, PAPER_SDR, LearnerConfig, load_yaml  # noqa: E402
 from d2ac_jax.evaluation import mean_and_sem  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
 from d2ac_jax.run_log import read_jsonl  # noqa: E402
@@ -54,6 +54,9 @@ def tuned(c: dict) -> str:
     if not os.path.exists(path):
         return ""
     keys = [f.name for f in dataclasses.fields(LearnerConfig) if f.name not in _NAMED]
+    algo = c.get("algo", "d2ac")
+    if algo not in ALGORITHMS or not ALGORITHMS[algo].sdr or (c.get("obs_delay") == c.get("action_delay") == "none"):
+        keys = [k for k in keys if k not in PAPER_SDR]  # the SDR keys do nothing there
     yaml_config = dataclasses.asdict(load_yaml(path))
     with open(path) as f:
         in_file = set(yaml.safe_load(f))
@@ -66,7 +69,8 @@ def label(directory: str) -> str:
     """``law/unapplied[/return] NxU[ lr linear][ key=value ...]`` from the run's ``config.yaml``
     (written at its start); an algorithm without an SDR target (or another trainer's, e.g.
     ``brax_sac``), or a run without delays (where every law gives the same target), by its
-    name instead of the law. ``key=value``: the hyperparameters changed from ``configs/<env>.yaml``."""
+    name instead of the law. ``key=value``: the hyperparameters that differ from ``configs/<env>.yaml``
+    over the learner's defaults (:func:`tuned`)."""
     with open(os.path.join(directory, "config.yaml")) as f:
         c = yaml.safe_load(f)
     algo = c.get("algo", "d2ac")

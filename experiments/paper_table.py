@@ -58,7 +58,8 @@ trainer's default law). ``--target default`` gives them no such flags, so they t
 trainer's defaults, in run directories ``OUT/<env>_<algo>_default`` beside the paper target's;
 the other algorithms have no SDR target and share one directory under either. Each row's
 method names its target when it is not the paper's (``row_labels``: the keys of the run's
-``config.yaml`` that differ from PAPER_SDR, e.g. ``D2AC (default target: sdr_law=hindsight)``).
+``config.yaml`` that differ from PAPER_SDR, e.g. ``D2AC (default target: sdr_law=hindsight,
+sdr_input=in_flight)``).
 ``--dry-run`` prints the training arguments each program would get and trains nothing.
 """
 
@@ -345,7 +346,7 @@ def row_labels(groups, out: str, target: str = "paper") -> dict[str, str]:
     each row trained: the plain name (``D2AC``) when every run directory of the row holds the
     paper's target (or has not started, under ``target`` "paper"); else the name with the keys
     that differ from PAPER_SDR read from the run directories' ``config.yaml``, e.g.
-    ``D2AC (default target: sdr_law=hindsight)`` (``D2AC (default target)`` before any has
+    ``D2AC (default target: sdr_law=hindsight, sdr_input=in_flight)`` (``D2AC (default target)`` before any has
     started; "paper" for a directory of the default target that holds the paper's)."""
     labels: dict[str, str] = {}
     found: dict[str, list[str]] = {}

@@ -7,8 +7,9 @@
 Each (env, law, unapplied-window handling, return) is ONE training program, its four
 delays x four seeds side by side (``python -m d2ac_jax.train --delays ...``),
 at the wide layout (4096 envs x 204 updates per vector step; the configs' is 256x13; another
-with ``--layout NxU``) for 2.04e5 updates per run, evaluated every chunk. Finished run directories
-(``OUT/<env>_<law>_<unapplied>[_nstep][_<layout>][_<tag>]``) are skipped and unfinished ones resumed, so
+with ``--layout NxU``) and the paper's input (``sdr_input: obs``; ``--input in_flight`` for the
+trainer's default) for 2.04e5 updates per run, evaluated every chunk. Finished run directories
+(``OUT/<env>_<law>_<unapplied>[_nstep][_<layout>][_in-flight][_<tag>]``) are skipped and unfinished ones resumed, so
 the script can be run again after a stop. ``--quick`` is a CPU smoke run.
 
 The tables (``OUT/RESULTS.md``) give the final evaluation return and the mean
@@ -40,7 +41,8 @@ from d2ac_jax.run_log import read_jsonl  # noqa: E402
 DELAYS = ("gamma", "uniform", "double_gaussian", "constant:5")
 BASELINE = "send/fallback"
 LATE = 3  # evaluations averaged in the second table: steadier than the final one alone
-LAYOUT = "4096x204"  # the configs' wide layout
+LAYOUT = "4096x204"  # the study's layout (the configs' is 256x13: --layout 256x13)
+INPUT = "obs"  # the study's input, the paper's (the trainer's default is in_flight: --input in_flight)
 UPDATES = 204_000  # per run, in 10 chunks, each followed by an evaluation
 WARMUP_STEPS, WINDOW = 10_000, 14  # the hopper/walker2d configs' warm-up; uniform's SDR window
 
@@ -84,11 +86,13 @@ def run_dir(out: str, env: str, variant: str, suffix: str = "") -> str:
     return os.path.join(out, f"{env}_{variant.replace('/', '_')}{'_' + suffix if suffix else ''}")
 
 
-def run_suffix(layout: str, tag: str) -> str:
-    """What names a run's layout (when not the wide one) and extra flags (``--tag``) in its directory."""
+def run_suffix(layout: str, tag: str, sdr_input: str = INPUT) -> str:
+    """What names a run's layout (when not the wide one), its input (when not the observation
+    alone) and extra flags (``--tag``) in its directory."""
     if tag and not re.fullmatch(r"[A-Za-z0-9.+-]+", tag):
         raise SystemExit(f"error: --tag {tag!r}: use letters, digits, '.', '+' and '-' only")
-    return "_".join(p for p in ("" if layout == LAYOUT else layout, tag) if p)
+    parts = ("" if layout == LAYOUT else layout, "" if sdr_input == INPUT else sdr_input.replace("_", "-"), tag)
+    return "_".join(p for p in parts if p)
 
 
 def finished(directory: str) -> bool:
@@ -96,7 +100,8 @@ def finished(directory: str) -> bool:
     return os.path.exists(path) and json.load(open(path)).get("finished", False)
 
 
-def train(out: str, env: str, variant: str, flags: list[str], seeds: int, suffix: str = "") -> int:
+def train(out: str, env: str, variant: str, flags: list[str], seeds: int, suffix: str = "",
+          sdr_input: str = INPUT) -> int:
     directory = run_dir(out, env, variant, suffix)
     if finished(directory):
         print(f"== {os.path.basename(directory)}: finished, skipped", flush=True)
@@ -106,7 +111,8 @@ def train(out: str, env: str, variant: str, flags: list[str], seeds: int, suffix
         cmd = ["--resume", directory]
     else:
         cmd = ["--env", env, "--delays", ",".join(DELAYS), "--seeds", str(seeds), "--set", f"sdr_law={law}",
-               "--set", f"sdr_unapplied={unapplied}", "--set", f"sdr_return={rest[0] if rest else 'single'}", *flags, "--out", directory]
+               "--set", f"sdr_unapplied={unapplied}", "--set", f"sdr_return={rest[0] if rest else 'single'}", "--set", f"sdr_input={sdr_input}",
+               *flags, "--out", directory]
     print(f"== {os.path.basename(directory)}: {' '.join(cmd)}", flush=True)
     return subprocess.call([sys.executable, "-m", "d2ac_jax.train", *cmd])
 
@@ -137,9 +143,11 @@ def final_returns(directory: str, last: int = 1, upto: int | None = None) -> dic
     return out
 
 
-def evaluated_updates(directory: str) -> int:
-    """The updates of a run's last evaluation (the budget its cells show), else its summary's updates."""
-    done = [r["updates"] for r in read_jsonl(os.path.join(directory, "eval.jsonl")) if "updates" in r]
+def evaluated_updates(directory: str, upto: int | None = None) -> int:
+    """The updates of a run's last evaluation (at most ``upto``: the budget its cells show), else its
+    summary's updates."""
+    done = [r["updates"] for r in read_jsonl(os.path.join(directory, "eval.jsonl"))
+            if "updates" in r and (upto is None or r["updates"] <= upto)]
     if done:
         return max(done)
     with open(os.path.join(directory, "summary.json")) as f:
@@ -190,7 +198,7 @@ def stats_table(header: str, dirs: dict[str, list[str]], stats: dict, upto: int 
             best_sem = next(stats[u][d][1] for u in have if d in stats[u] and stats[u][d][0] == best)
             m, s = stats[v][d]
             row.append(cell(m, s, m >= best - best_sem))
-        steps = min(evaluated_updates(x) for x in dirs[v])
+        steps = min(evaluated_updates(x, upto) for x in dirs[v])
         ended = all(finished(x) for x in dirs[v])
         short = "" if (ended if upto is None else steps >= upto) else f"{'' if ended else 'unfinished, '}{steps} updates"
         lines.append(f"| {v}{f' ({short})' if short else ''} | " + " | ".join(row) + " |")
@@ -275,6 +283,9 @@ def main(argv=None) -> int:
     parser.add_argument("--layout", default=LAYOUT, metavar="NxU",
                         help=f"envs x updates per vector step, {UPDATES:,} updates per run (default {LAYOUT}); "
                              "other layouts' run directories end in _NxU")
+    parser.add_argument("--input", default=INPUT, choices=("obs", "in_flight"),
+                        help=f"sdr_input of the runs (default {INPUT}, the paper's; other inputs' run directories "
+                             "end in _in-flight)")
     parser.add_argument("--quick", action="store_true", help="CPU smoke sizes (toy env unless --envs says)")
     parser.add_argument("--table-only", action="store_true")
     parser.add_argument("--reference", action="append", default=[], metavar="ENV:LABEL=DIR",
@@ -304,14 +315,18 @@ def main(argv=None) -> int:
     if not args.table_only:
         if args.train_flags and not args.tag:
             raise SystemExit("error: extra train flags need --tag NAME, so their runs get their own directories")
-        suffix = run_suffix(LAYOUT if args.quick else args.layout, args.tag)
+        suffix = run_suffix(LAYOUT if args.quick else args.layout, args.tag, args.input)
         flags = (QUICK if args.quick else layout_flags(args.layout)) + args.train_flags
         for env in envs:
             for v in variants:
-                rc = max(rc, train(args.out, env, v, flags, args.seeds, suffix))
+                rc = max(rc, train(args.out, env, v, flags, args.seeds, suffix, args.input))
     all_variants = sorted({v for v in variants} | {
         name.split("_", 1)[1].replace("_", "/") for name in os.listdir(args.out)
         if os.path.isdir(os.path.join(args.out, name)) and name.split("_", 1)[0] in envs})
+    known = set(all_variants) | {label.split(":", 1)[1] for label in references}
+    if args.baseline != BASELINE and not any(k == args.baseline or k.startswith(args.baseline + " ") for k in known):
+        raise SystemExit(f"error: --baseline {args.baseline!r} is none of the variants and references "
+                         f"({', '.join(sorted(known))})")
     upto = args.updates
     body = table(args.out, envs, all_variants, references, upto, args.baseline)  # first: it refuses a delay found in two parts
     if upto is None:

@@ -276,3 +276,22 @@ def test_yaml_error_is_one_line(tmp_path):
     with pytest.raises(ConfigError) as e:
         config_lib.load_yaml(str(bad))
     assert "\n" not in str(e.value) and "not valid YAML" in str(e.value)
+
+
+def test_a_run_config_without_the_newer_keys_reads_them_as_the_paper(tmp_path):
+    """A run's config.yaml written before a key existed lacks it; the code of that time trained the
+    paper's target and input, so resuming it must not rebuild today's defaults (the in-flight input
+    adds history to the networks, which the saved checkpoint lacks). A user's own config file
+    gets today's defaults."""
+    from d2ac_jax import train
+    from d2ac_jax.config import PAPER_SDR, load_run_config
+
+    saved = TrainConfig(env="point", obs_delay="uniform", num_envs=4, buffer_size=1000, batch_size=8,
+                        warmup_steps=20, sdr_input="obs", sdr_law="send")
+    old = {k: v for k, v in saved.to_dict().items() if k not in PAPER_SDR}
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(old))
+    run = load_run_config(str(tmp_path / "config.yaml"))
+    assert run == saved and run.history_size == 0
+    assert config_lib.load_yaml(str(tmp_path / "config.yaml")).sdr_input == "in_flight"
+    args = train.build_parser().parse_args(["--resume", str(tmp_path)])
+    assert train.resolve_config(args) == saved

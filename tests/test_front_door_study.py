@@ -200,3 +200,14 @@ def test_an_undelayed_run_is_named_by_its_algorithm_not_a_law(tmp_path):
     config = {"env": "hopper", "algo": "d2ac", "obs_delay": "none", "action_delay": "none",
               "sdr_law": "hindsight", "num_envs": 4096, "updates_per_step": 204}
     assert _labelled(tmp_path, **config) == "d2ac 4096x204"
+
+
+def test_the_sdr_keys_name_no_run_they_do_nothing_in(tmp_path):
+    """An algorithm without an SDR target, or a run without delays, trains the same under any input:
+    its label names none."""
+    with open(os.path.join(ROOT, "configs", "hopper.yaml")) as f:
+        hopper = {**yaml.safe_load(f), "obs_delay": "constant:5", "sdr_input": "in_flight"}
+    layout = f"{hopper['num_envs']}x{hopper['updates_per_step']}"
+    assert _labelled(tmp_path / "a", **{**hopper, "algo": "sac_aug"}) == f"sac_aug {layout}"
+    assert _labelled(tmp_path / "b", **{**hopper, "obs_delay": "none"}) == f"d2ac {layout}"
+    assert _labelled(tmp_path / "c", **hopper) == f"send/fallback {layout} sdr_input=in_flight"

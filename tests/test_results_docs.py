@@ -187,14 +187,14 @@ def test_default_screen_table_in_the_docs_is_what_the_runs_give(tmp_path, sdr_do
     the paper's D2AC in every cell (what the section says)."""
     source = os.path.join(ROOT, "results", "default_screen")
     out = _regenerate_with_references(tmp_path, source, "hopper", "hindsight/fallback", ["--updates", "208000"],
-                                      ["--baseline", "hindsight/obs 4096x204"])
+                                      ["--baseline", "hindsight/fallback obs 4096x204"])
     generated = (out / "RESULTS_208000.md").read_text().splitlines()
     _same_but_references(generated, os.path.join(source, "RESULTS_208000.md"))
     rows = _table_after("\n".join(generated), "| variant (law/unapplied[/return][/layout][/tag]) |")
     section = sdr_docs.split("## The default: in-flight input at 256 x 13", 1)[1].split("\n## ", 1)[0]
     assert len(rows) == 8 and all(row in section for row in rows)
     default = rows[0].split(" | ")
-    assert default[0] == "| hindsight/in_flight 256x13"
+    assert default[0] == "| hindsight/fallback in_flight 256x13"
     finals = [float(c.strip("* |").split(" ± ")[0]) for c in default[1:]]
     paper = [paper_table.PAPER[("hopper", d)]["d2ac"][0] for d in ("gamma", "uniform", "double_gaussian", "constant:5")]
     assert all(f > p for f, p in zip(finals, paper)), (finals, paper)

@@ -117,3 +117,18 @@ def test_a_run_of_one_delay_is_read_under_its_configs_delay(tmp_path):
     finals = sdr_law_study.final_returns(str(run))
     assert list(finals) == ["constant:5"]
     assert finals["constant:5"] == [r["return_mean"] for r in rows if r["env_steps"] == 2000]
+
+
+def test_runs_train_the_studys_input_and_name_another(tmp_path, monkeypatch):
+    """The study trains the paper's input unless told (the trainer's default is the in-flight one),
+    so its runs stay comparable with the committed ones; another input names its directories."""
+    calls = []
+    monkeypatch.setattr(sdr_law_study.subprocess, "call", lambda cmd: calls.append(cmd) or 0)
+    sdr_law_study.train(str(tmp_path), "hopper", "send/fallback", [], 4)
+    suffix = sdr_law_study.run_suffix(sdr_law_study.LAYOUT, "", "in_flight")
+    sdr_law_study.train(str(tmp_path), "hopper", "send/fallback", [], 4, suffix, "in_flight")
+    sets = [[c[i + 1] for i, a in enumerate(c) if a == "--set"] for c in calls]
+    assert "sdr_input=obs" in sets[0] and "sdr_input=in_flight" in sets[1]
+    outs = [c[c.index("--out") + 1] for c in calls]
+    assert outs == [os.path.join(str(tmp_path), "hopper_send_fallback"),
+                    os.path.join(str(tmp_path), "hopper_send_fallback_in-flight")]
