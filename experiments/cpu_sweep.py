@@ -1,6 +1,6 @@
 """The CPU seed sweep: pendulum under a gamma observation delay, 8 seeds, on a CPU.
 
-    python experiments/cpu_sweep.py --out results/cpu_sweep          # about 13 min on 2 cores
+    python experiments/cpu_sweep.py --out results/cpu_sweep          # about 5 min on 2 idle cores
     python experiments/cpu_sweep.py --out results/cpu_sweep --table-only
 
 Runs, one process each, with ``configs/pendulum.yaml`` (20,848 env steps =

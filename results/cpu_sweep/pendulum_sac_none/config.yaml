@@ -38,5 +38,10 @@ td_bound: 1.0
 loss_stabiliser: 0.1
 target_noise_clip: 3.0
 target_dtype: float32
-sdr_law: send
+sdr_law: hindsight
 sdr_unapplied: fallback
+sdr_return: single
+sdr_input: in_flight
+critic_obs: delayed
+lr_schedule: constant
+obs_norm: false
