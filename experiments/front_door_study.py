@@ -27,7 +27,7 @@ import yaml
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
-from d2ac_jax.config import ALGORITHMS, PAPER_SDR, LearnerConfig, load_yaml  # noqa: E402
+from d2ac_jax.config import ALGORITHMS, PAPER_SDR, LearnerConfig, TrainConfig, load_yaml  # noqa: E402
 from d2ac_jax.evaluation import mean_and_sem  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
 from d2ac_jax.run_log import read_jsonl  # noqa: E402
@@ -57,10 +57,8 @@ def tuned(c: dict) -> str:
     algo = c.get("algo", "d2ac")
     if algo not in ALGORITHMS or not ALGORITHMS[algo].sdr or (c.get("obs_delay") == c.get("action_delay") == "none"):
         keys = [k for k in keys if k not in PAPER_SDR]  # the SDR keys do nothing there
-    yaml_config = dataclasses.asdict(load_yaml(path))
-    with open(path) as f:
-        in_file = set(yaml.safe_load(f))
-    base = {k: yaml_config[k] if k in in_file else LearnerConfig.__dataclass_fields__[k].default for k in keys}
+    learner = {f.name: f.default for f in dataclasses.fields(LearnerConfig)}
+    base = dataclasses.asdict(load_yaml(path, base=TrainConfig(**learner)))
     return " ".join(f"{k}={_plain(c[k])}".replace(" ", "") for k in keys
                     if k in c and _plain(c[k]) != _plain(base[k]))
 

@@ -77,7 +77,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
 from d2ac_jax import delays as delays_lib  # noqa: E402
-from d2ac_jax.config import ALGORITHMS, PAPER_SDR  # noqa: E402
+from d2ac_jax.config import ALGORITHMS, PAPER_SDR, load_run_config  # noqa: E402
 from d2ac_jax.envs.registry import ENV_NAMES  # noqa: E402
 from d2ac_jax.plot import curve  # noqa: E402
 from d2ac_jax.run_log import read_jsonl  # noqa: E402
@@ -329,16 +329,13 @@ def train_groups(groups, out: str, seeds: int, total_steps: int | None, extra: l
 def target_diff(run_dir: str) -> dict | None:
     """``{key: value}`` of the SDR target keys (those of PAPER_SDR) in which the run's
     ``config.yaml`` differs from the paper's target: {} for the paper's, None without a
-    ``config.yaml`` (not started). A key the file lacks counts as the paper's: such runs were
-    written before the key existed, when the paper's target was the only one."""
-    import yaml
-
+    ``config.yaml`` (not started). A key the file lacks counts as the paper's
+    (``config.load_run_config``): such runs were written before the key existed."""
     path = os.path.join(run_dir, "config.yaml")
     if not os.path.exists(path):
         return None
-    with open(path) as f:
-        cfg = yaml.safe_load(f) or {}
-    return {k: cfg[k] for k in PAPER_SDR if cfg.get(k, PAPER_SDR[k]) != PAPER_SDR[k]}
+    cfg = load_run_config(path)
+    return {k: getattr(cfg, k) for k in PAPER_SDR if getattr(cfg, k) != PAPER_SDR[k]}
 
 
 def row_labels(groups, out: str, target: str = "paper") -> dict[str, str]:
