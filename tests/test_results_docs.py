@@ -115,7 +115,7 @@ SDR_LAW_REFERENCES = ("hopper:send/fallback (256 x 13)=results/paper/hopper_d2ac
 
 def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, sdr_docs):
     """``sdr_law_study.py --table-only`` on a copy of results/sdr_law writes the committed
-    RESULTS.md, and docs/SDR_LAW.md holds its rows: hopper's tables, then walker2d's."""
+    RESULTS.md, and docs/SDR_LAW.md holds its final-return rows: hopper's table, then walker2d's."""
     import sdr_law_study
 
     out = tmp_path / "sdr_law"
@@ -130,12 +130,13 @@ def test_sdr_law_tables_in_the_docs_are_what_the_study_runs_give(tmp_path, sdr_d
         committed = f.read().splitlines()
     assert [l for l in generated if not l.startswith("Reference")] == \
         [l for l in committed if not l.startswith("Reference")]
-    section = sdr_docs.split("## Hopper and walker2d", 1)[1]
+    section = sdr_docs.split("## Target laws at 4096 x 204", 1)[1]
     hopper, walker2d = "\n".join(generated).split("### walker2d")
-    for header in ("| variant (law/unapplied[/return][/layout][/tag]) |", "| variant |"):
-        assert _table_after(section, header) == _table_after(hopper, header)
-        rows = _table_after(walker2d, header)
-        assert rows and _table_after(section.split("Walker2d, the same budget", 1)[1], header) == rows
+    header = "| variant (law/unapplied[/return][/layout][/tag]) |"  # the final returns (margins: linked)
+    assert _table_after(section, header) == _table_after(hopper, header)
+    rows = _table_after(walker2d, header)
+    assert rows and _table_after(section.split("Walker2d:", 1)[1], header) == rows
+    assert "../results/sdr_law/RESULTS.md" in section
 
 
 TARGET_SCREEN = os.path.join(ROOT, "results", "target_screen")
