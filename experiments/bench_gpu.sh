@@ -37,7 +37,7 @@
 #   env       a. raw vs delayed env steps/s at 128, 1024 and 4096 envs                    (150)
 #   cli       f. the front door itself, `python -m d2ac_jax.train --env hopper --delay uniform`
 #             (1 seed, evaluations included), timed as a process: 1e6 updates of the default
-#             256 x 13 take about 30 min, so --time-limit stops it (resumable); CLI_ARGS="--num-envs
+#             256 x 13 outlast one command, so --time-limit stops it (resumable); CLI_ARGS="--num-envs
 #             4096 --set updates_per_step=204 --set log_every=409600" times 1e6 wide updates; its logs are
 #             kept in OUT_DIR/cli/, its checkpoints (too big to bring back) are not;
 #             CLI_ARGS (e.g. a toy env for a CPU check) are appended to its command    (575)
