@@ -236,12 +236,19 @@ class _StopFlag:
         self._previous: dict = {}
 
     def __enter__(self):
-        self._read, self._write = socket.socketpair()
-        self._write.setblocking(False)  # (set_wakeup_fd wants it so: a full socket must not block a signal)
-        self._previous_fd = signal.set_wakeup_fd(self._write.fileno(), warn_on_full_buffer=False)
-        for s in EXIT_SIGNAL:
-            self._previous[s] = signal.signal(s, self._ignore)
-        threading.Thread(target=self._watch, name="d2ac-signals", daemon=True).start()
+        # Blocked while the socket, the handlers and the watcher are put in place: a signal sent
+        # in between waits (pending) and is handled once all of them are, never raising
+        # KeyboardInterrupt halfway. The watcher inherits the mask and so never takes one itself.
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, EXIT_SIGNAL)
+        try:
+            self._read, self._write = socket.socketpair()
+            self._write.setblocking(False)  # (set_wakeup_fd wants it so: a full socket must not block a signal)
+            self._previous_fd = signal.set_wakeup_fd(self._write.fileno(), warn_on_full_buffer=False)
+            for s in EXIT_SIGNAL:
+                self._previous[s] = signal.signal(s, self._ignore)
+            threading.Thread(target=self._watch, name="d2ac-signals", daemon=True).start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         return self
 
     def __exit__(self, *exc):
