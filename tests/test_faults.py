@@ -339,6 +339,30 @@ def _wait_for_signal_handling(proc, timeout=60.0):
     raise AssertionError("no signal handling within the timeout")
 
 
+@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signals need the main thread")
+def test_a_signal_while_the_handling_is_put_in_place_waits_for_it(monkeypatch, capfd):
+    """The window the test below can race into, made certain: a SIGINT sent as the wakeup socket
+    opens (before any handler is set) neither raises KeyboardInterrupt nor is lost."""
+    from d2ac_jax import train
+
+    def socketpair_then_sigint(*args):
+        pair = real_socketpair(*args)
+        os.kill(os.getpid(), signal.SIGINT)
+        return pair
+
+    real_socketpair = train.socket.socketpair
+    monkeypatch.setattr(train.socket, "socketpair", socketpair_then_sigint)
+    before = signal.getsignal(signal.SIGINT)
+    with train._StopFlag() as stop:
+        monkeypatch.undo()
+        end = time.monotonic() + 10.0
+        while stop.signum is None and time.monotonic() < end:  # the watcher thread reads the socket
+            time.sleep(0.01)
+    assert stop.signum == signal.SIGINT
+    assert signal.getsignal(signal.SIGINT) is before  # restored on exit
+    assert "SIGINT: stopping after the first chunk (still setting up)" in capfd.readouterr().err
+
+
 @pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs Linux's /proc")
 def test_a_signal_during_the_imports_stops_the_run_after_its_first_chunk(cache_dir, tmp_path):
     """Ctrl-C while the trainer still imports JAX (before its banner) is neither lost in C code
