@@ -11,6 +11,8 @@
 #   update    b. updates, 1 and 8 seeds, d2ac/dsac/sac, default matmul precision          (110)
 #   d2acbase  b. d2ac updates alone, 1 and 8 seeds: the same-call baseline of the variants (60)
 #   highest   b. d2ac and sac updates, 1 seed, JAX_DEFAULT_MATMUL_PRECISION=highest        (90)
+#   targetpass b. d2ac under hindsight (target pass on one row per window) and send (the whole
+#             window), dsac beside them, 1, 8 and 16 seeds                                 (150)
 #   paper     f. paper-scale d2ac, 8 then 1 seed, extrapolated from 1e5 updates; e. memory (230)
 #   memory    e. training state per seed with a 1e6-transition buffer (alone: its process
 #             peak is of this step only)                                                 (60)
@@ -94,6 +96,8 @@ step() {
     d2acbase) d2ac_updates d2acbase ;;
     update) run update 110 $py "$here/bench_update.py" --algos d2ac,dsac,sac --seeds 1,8 --updates 2000 \
               --json "$out/update.json" ;;
+    targetpass) run targetpass 150 $py "$here/bench_update.py" --algos d2ac,dsac --laws hindsight,send \
+                  --seeds 1,8,16 --updates 2000 --json "$out/targetpass.json" ;;
     highest) JAX_DEFAULT_MATMUL_PRECISION=highest run highest 90 $py "$here/bench_update.py" --algos d2ac,sac \
                --seeds 1 --updates 2000 --json "$out/highest.json" ;;
     paper) run paper 230 $py "$here/bench.py" --gpu --only paper,memory --paper 4096x204 --paper-seeds 8,1 \
@@ -136,7 +140,7 @@ step() {
 for s in "$@"; do
   if [ "$s" = all ]; then
     budget=100000
-    for t in e2e4096 e2e160 e2ebrax update d2acbase highest paper memory seqstart paper1 seeds seeds1664 profile profileit profileit8 e2ed2ac autotune0 cublaslt \
+    for t in e2e4096 e2e160 e2ebrax update d2acbase targetpass highest paper memory seqstart paper1 seeds seeds1664 profile profileit profileit8 e2ed2ac autotune0 cublaslt \
              triton bf16 ltbf16 schedule scaling1 env cli; do step $t; done
   else
     step "$s"

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from d2ac_jax.agents import make_agent
-from d2ac_jax.config import ALGORITHMS, TARGET_DTYPES, TrainConfig
+from d2ac_jax.config import ALGORITHMS, SDR_LAWS, TARGET_DTYPES, TrainConfig
 from d2ac_jax.trainer import make_update_loop
 
 
@@ -50,7 +50,7 @@ def synthetic_batch(key, batch: int, window: int, obs: int, act: int, agent_conf
 
 
 def compiled_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3,
-                     unroll: int = 1, target_dtype: str = "float32"):
+                     unroll: int = 1, target_dtype: str = "float32", law: str | None = None):
     """(compiled fn, agent states, keys, compile seconds, window): ``fn(states, keys)`` runs ``n`` updates.
 
     The updates run as in training: the trainer's own loop
@@ -59,10 +59,12 @@ def compiled_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidd
     seeds only when there are several, as :func:`d2ac_jax.sweep.make_sweep`
     does (a vmap turns the actor step's cond into a select that runs it on
     every update). ``unroll``: ``lax.scan`` unroll factor of the update loop;
-    ``target_dtype``: the config key (compute dtype of the target pass).
+    ``target_dtype``: the config key (compute dtype of the target pass); ``law``: the SDR
+    target's ``sdr_law`` (None: the default; ignored by algorithms without an SDR target).
     """
+    sdr = {"sdr_law": law} if law is not None and ALGORITHMS[algo].sdr else {}
     cfg = TrainConfig(algo=algo, obs_delay=delay, hidden=tuple(hidden), batch_size=batch, updates_per_step=n,
-                      update_unroll=unroll, target_dtype=target_dtype)
+                      update_unroll=unroll, target_dtype=target_dtype, **sdr)
     agent_config = cfg.agent(obs, act)
     agent = make_agent(agent_config)
     window = cfg.window
@@ -86,10 +88,10 @@ def compiled_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidd
 
 
 def time_updates(algo: str, delay: str, n: int, seeds: int, batch: int, hidden, obs=11, act=3, repeats=3,
-                 unroll: int = 1, target_dtype: str = "float32"):
+                 unroll: int = 1, target_dtype: str = "float32", law: str | None = None):
     """(seconds per update for all seeds together, compile seconds, window); see :func:`compiled_updates`."""
     fn, states, keys, compile_s, window = compiled_updates(algo, delay, n, seeds, batch, hidden, obs, act, unroll,
-                                                           target_dtype)
+                                                           target_dtype, law)
     states = fn(states, keys)
     jax.block_until_ready(states)
     best = float("inf")
@@ -112,27 +114,35 @@ def main():
     p.add_argument("--unroll", type=int, default=1, help="lax.scan unroll factor of the update loop")
     p.add_argument("--target-dtype", default="float32", choices=TARGET_DTYPES,
                    help="compute dtype of the target pass (config key target_dtype)")
+    p.add_argument("--laws", default=TrainConfig.sdr_law,
+                   help=f"comma-separated sdr_law of the SDR algorithms, each timed (default {TrainConfig.sdr_law}: "
+                        "its target pass runs on one row per window; send and arrival on the whole window)")
     p.add_argument("--json")
     args = p.parse_args()
+    laws = args.laws.split(",")
+    if bad := [law for law in laws if law not in SDR_LAWS]:
+        p.error(f"--laws: unknown {bad[0]!r}; choose from {', '.join(SDR_LAWS)}")
     dev = jax.devices()[0]
     prec = jax.config.jax_default_matmul_precision or "default"
     xla_flags = os.environ.get("XLA_FLAGS", "")
     print(f"device: {dev.device_kind} ({dev.platform}), jax {jax.__version__}, matmul precision {prec}, "
           f"scan unroll {args.unroll}, target pass {args.target_dtype}, XLA_FLAGS={xla_flags!r}")
-    print("| algo | delay | window | seeds | us/update (all seeds) | updates/s per seed | compile s |")
-    print("|---|---|---|---|---|---|---|")
+    print("| algo | law | delay | window | seeds | us/update (all seeds) | updates/s per seed | compile s |")
+    print("|---|---|---|---|---|---|---|---|")
     rows = []
     for algo in args.algos.split(","):
-        for seeds in map(int, args.seeds.split(",")):
-            sec, comp, window = time_updates(algo, args.delay, args.updates, seeds, args.batch,
-                                             [int(h) for h in args.hidden.split(",")], unroll=args.unroll,
-                                             target_dtype=args.target_dtype)
-            rows.append({"algo": algo, "delay": args.delay, "window": window, "seeds": seeds,
-                         "us_per_update": sec * 1e6, "updates_per_s_per_seed": 1 / sec,
-                         "compile_s": comp, "device": dev.device_kind, "jax": jax.__version__, "precision": prec,
-                         "unroll": args.unroll, "target_dtype": args.target_dtype, "xla_flags": xla_flags})
-            print(f"| {algo} | {args.delay} | {window} | {seeds} | {sec * 1e6:.0f} | {1 / sec:,.0f} | {comp:.1f} |",
-                  flush=True)
+        for law in laws if ALGORITHMS[algo].sdr else ["-"]:
+            for seeds in map(int, args.seeds.split(",")):
+                sec, comp, window = time_updates(algo, args.delay, args.updates, seeds, args.batch,
+                                                 [int(h) for h in args.hidden.split(",")], unroll=args.unroll,
+                                                 target_dtype=args.target_dtype, law=None if law == "-" else law)
+                rows.append({"algo": algo, "law": law, "delay": args.delay, "window": window, "seeds": seeds,
+                             "us_per_update": sec * 1e6, "updates_per_s_per_seed": 1 / sec,
+                             "compile_s": comp, "device": dev.device_kind, "jax": jax.__version__,
+                             "precision": prec, "unroll": args.unroll, "target_dtype": args.target_dtype,
+                             "xla_flags": xla_flags})
+                print(f"| {algo} | {law} | {args.delay} | {window} | {seeds} | {sec * 1e6:.0f} | {1 / sec:,.0f} "
+                      f"| {comp:.1f} |", flush=True)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)

@@ -15,9 +15,10 @@ import bench_update  # noqa: E402
 from d2ac_jax.config import TrainConfig  # noqa: E402
 
 
-@pytest.mark.parametrize("algo", ["d2ac", "sac_aug", "bpql"])
-def test_updates_run_on_the_synthetic_batch_and_move_the_critic(algo):
-    fn, states, keys, _, window = bench_update.compiled_updates(algo, "uniform", 2, 1, 8, [8], obs=3, act=2)
+@pytest.mark.parametrize("algo, law", [("d2ac", None), ("d2ac", "send"), ("sac_aug", None), ("bpql", None)])
+def test_updates_run_on_the_synthetic_batch_and_move_the_critic(algo, law):
+    fn, states, keys, _, window = bench_update.compiled_updates(algo, "uniform", 2, 1, 8, [8], obs=3, act=2,
+                                                                law=law)
     before = jax.tree.map(np.asarray, states.critic_params)
     after = fn(states, keys)
     assert window == TrainConfig(algo=algo, obs_delay="uniform").window
@@ -30,3 +31,10 @@ def test_the_credit_return_is_refused_in_one_line():
     cfg = TrainConfig(obs_delay="uniform", sdr_return="credit", sdr_input="in_flight").agent(3, 2)
     with pytest.raises(ValueError, match="read a real env's rows"):
         bench_update.synthetic_batch(jax.random.PRNGKey(0), 4, 14, 3, 2, cfg)
+
+
+def test_an_unknown_law_is_one_error_line(monkeypatch, capsys):
+    monkeypatch.setattr(sys, "argv", ["bench_update.py", "--laws", "hindsight,sned"])
+    with pytest.raises(SystemExit) as e:
+        bench_update.main()
+    assert e.value.code == 2 and "--laws: unknown 'sned'" in capsys.readouterr().err

@@ -155,6 +155,81 @@ def test_hindsight_under_constant_delay_is_the_delay():
 
 
 OBS, ACT, W = 3, 2, 4
+M = 3  # in-flight slots: the default input (sdr_input: in_flight)
+
+
+@pytest.fixture(scope="module")
+def hindsight_step():
+    """The default target and input on a small learner: a critic step vmapped over one-window batches."""
+    config = AgentConfig(obs_size=OBS, action_size=ACT, algo="d2ac", hidden=(8,), sdr_law="hindsight",
+                         sdr_input="in_flight", history_size=M, actor_history=M, critic_history=M)
+    agent = make_agent(config)
+    state = agent.init(jax.random.PRNGKey(0), jnp.full((W,), 1.0 / W))
+    return config, state, jax.jit(jax.vmap(agent.critic_step, in_axes=(None, 0, None)))
+
+
+def hindsight_windows(rng, n):
+    """``n`` one-window batches ``[n, 1, W, ...]`` with random arrival rows, ends and terminals, and
+    each window's row in NumPy: the first k with ``action_lag[k] <= k`` inside the episode, else 0."""
+    lag = rng.integers(0, W + 1, (n, W))
+    ends = (rng.random((n, W)) < 0.2).astype(np.float64)
+    terminal = ends * (rng.random((n, W)) < 0.5)
+    f = lambda x, dtype=jnp.float32: jnp.asarray(x, dtype)[:, None]  # noqa: E731
+    batch = {"obs": f(rng.normal(size=(n, W, OBS))), "action": f(rng.uniform(-1, 1, (n, W, ACT))),
+             "reward": f(rng.normal(size=(n, W))), "terminal": f(terminal), "episode_end": f(ends),
+             "next_obs": f(rng.normal(size=(n, W, OBS))), "history": f(rng.uniform(-1, 1, (n, W, M, ACT))),
+             "in_flight": f(rng.integers(0, M + 1, (n, W)), jnp.int32), "action_lag": f(lag, jnp.int32)}
+    alive = np.cumprod(np.concatenate([np.ones((n, 1)), 1 - ends[:, :-1]], axis=1), axis=1) > 0
+    hit = (lag <= np.arange(W)) & alive
+    return batch, np.where(hit.any(axis=1), hit.argmax(axis=1), 0), terminal
+
+
+def test_hindsight_target_is_its_rows_one_step_target(hindsight_step):
+    """With a target critic of constant return V (and no entropy term), each window's target is
+    r_j + gamma^max(j,1) (1 - terminal_j) V at its hindsight row j (0 where a_t never arrived)."""
+    config, state, step = hindsight_step
+    value = -3.0
+    critic = jax.tree.map(jnp.zeros_like, state.target_critic_params)
+    last = critic["params"]["critics"]["MLP_0"]["Dense_1"]
+    last["bias"] = last["bias"].at[:, 0].set(value).at[:, 1].set(-100.0)  # std = softplus(-100) + 1e-6
+    state = state.replace(target_critic_params=critic, log_alpha=jnp.float32(-60.0))
+    rng = np.random.default_rng(7)
+    n = 256
+    batch, row, terminal = hindsight_windows(rng, n)
+    assert len(set(row)) == W  # every row of the window is some window's
+    i = np.arange(n)
+    reward = np.asarray(batch["reward"])[:, 0]
+    want = reward[i, row] + config.gamma ** np.maximum(row, 1) * (1 - terminal[i, row]) * value
+    np.testing.assert_allclose(step(state, batch, jax.random.PRNGKey(1))[1]["target_mean"], want,
+                               rtol=1e-5, atol=1e-4)
+
+
+def test_hindsight_target_reads_its_rows_next_inputs_alone(hindsight_step):
+    """The target's bootstrap reads the next observation, action, history and in-flight count of
+    its own row: changing them on any other row leaves every target as it was, bit for bit."""
+    _, state, step = hindsight_step
+    rng = np.random.default_rng(8)
+    n = 64
+    batch, row, terminal = hindsight_windows(rng, n)
+    bootstraps = terminal[np.arange(n), row] == 0
+    key = jax.random.PRNGKey(2)
+    base = np.asarray(step(state, batch, key)[1]["target_mean"])
+    own = np.arange(W) == row[:, None]  # [n, W]
+    for name in ("next_obs", "action", "history", "action_lag"):
+        x = np.asarray(batch[name])
+        shape = (n, 1, W) + (1,) * (x.ndim - 3)
+        for mask, moved in ((~own, False), (own, True)):
+            if name == "action_lag":  # a lag that keeps each row's hit: its in-flight count changes alone
+                keep_hit = np.where(x <= np.arange(W), np.maximum(x - 1, 0), x + 1)
+                changed = np.where(mask.reshape(shape), keep_hit, x)
+            else:
+                changed = x + mask.reshape(shape) * rng.normal(size=x.shape).astype(x.dtype)
+            got = np.asarray(step(state, {**batch, name: jnp.asarray(changed)}, key)[1]["target_mean"])
+            if moved:  # (an action or history slot the in-flight mask zeroes changes nothing)
+                differs = np.abs(got - base) > 1e-6
+                assert np.all(differs == bootstraps) if name == "next_obs" else differs.any(), name
+            else:
+                np.testing.assert_array_equal(got, base, err_msg=name)
 
 
 @pytest.fixture(scope="module")

@@ -83,6 +83,10 @@ CRITIC_METRICS = ("critic_loss", "q_mean", "q_std", "target_mean", "unapplied")
 ACTOR_METRICS = ("policy_loss", "alpha", "entropy", "alpha_loss")
 
 
+# What next_row_inputs reads of a window's rows.
+NEXT_ROW_FIELDS = ("next_obs", "action", "history", "action_lag", "next_true_obs", "next_true_in_flight")
+
+
 def at_index(x: jax.Array, d: jax.Array) -> jax.Array:
     """``x[:, d]`` for ``x`` ``[batch, window, ...]`` and a traced scalar index ``d``."""
     return jax.lax.dynamic_index_in_dim(x, d, axis=1, keepdims=False)
@@ -111,6 +115,7 @@ def make_agent(config: AgentConfig) -> Agent:
     target_entropy = config.entropy_target
     augmented = config.history_size > 0
     nstep = spec.sdr and config.sdr_return == "nstep"
+    one_hot_weights = spec.sdr and config.sdr_law == "hindsight"  # (sdr.hindsight_mass, and its fallback)
 
     in_flight_input = config.in_flight_input
     credit = config.credits_rewards
@@ -311,11 +316,29 @@ def make_agent(config: AgentConfig) -> Agent:
             critic_x = critic_input(stats, pick(batch["next_obs"]), next_history, policy_in_flight)
         return policy_x, critic_x
 
+    def window_values(state: AgentState, batch: Batch, weights: jax.Array, key: jax.Array) -> jax.Array:
+        """Soft values ``[B, window]`` of the window rows' next observations, wherever ``weights``
+        ``[B, window]`` can be nonzero.
+
+        Under ``hindsight`` every window's weights are one-hot (its arrival row, or the fallback
+        row), so the target pass runs on that row alone, ``B`` next observations instead of
+        ``B x window`` (a 14-row window under the uniform delay), and the other rows hold 0.
+        """
+        b, w = weights.shape
+        if not one_hot_weights:  # one pass over all [B * window] next observations
+            flat = lambda x: x.reshape((b * w,) + x.shape[2:])  # noqa: E731
+            return soft_values(state, *map(flat, next_row_inputs(state, batch, slice(None))), key).reshape((b, w))
+        row = jnp.argmax(weights, axis=1)  # [B]
+        at_row = lambda x: jnp.take_along_axis(x, row.reshape((b, 1) + (1,) * (x.ndim - 2)), axis=1)  # noqa: E731
+        picked = {k: at_row(batch[k]) for k in NEXT_ROW_FIELDS if k in batch}  # [B, 1, ...]
+        value = soft_values(state, *(x[:, 0] for x in next_row_inputs(state, picked, slice(0, 1))), key)
+        return jnp.where(jnp.arange(w) == row[:, None], value[:, None], 0.0)
+
     def critic_step(state: AgentState, batch: Batch, key: jax.Array) -> tuple[AgentState, Metrics]:
         if spec.aligned_critic:
             return aligned_critic_step(state, batch, key)
         action = batch["action"][:, 0]
-        b, w = batch_shape(state, batch)
+        batch_shape(state, batch)  # (checks the window against the pmf)
         with jax.named_scope("target_pass"):  # scopes: profiles attribute device time per phase
             if credit:  # one bootstrap, at row 0's next observation
                 next_value = soft_values(state, *(x[:, 0] for x in next_row_inputs(state, batch, slice(0, 1))), key)
@@ -324,13 +347,11 @@ def make_agent(config: AgentConfig) -> Agent:
                     batch["episode_end"], config.gamma)
                 step_y = (own + config.gamma * (1.0 - cut) * next_value)[:, None]
                 weights = jnp.ones_like(step_y)
-            else:  # all window targets in one pass over [batch * window] next observations
-                flat = lambda x: x.reshape((b * w,) + x.shape[2:])  # noqa: E731
-                next_value = soft_values(state, *map(flat, next_row_inputs(state, batch, slice(None))),
-                                         key).reshape((b, w))
+            else:
+                weights, arrived = target_weights(state, batch)
+                next_value = window_values(state, batch, weights, key)
                 step_y = jax.vmap(sdr.nstep_targets if nstep else sdr.step_targets, in_axes=(0, 0, 0, None))(
                     batch["reward"], batch["terminal"], next_value, config.gamma)
-                weights, arrived = target_weights(state, batch)
             target = jax.lax.stop_gradient(jnp.sum(weights * step_y, axis=1))
         # sdr_unapplied=drop: windows whose action's consequence cannot have arrived leave the loss.
         keep = arrived if config.sdr_unapplied == "drop" else None
