@@ -236,9 +236,10 @@ class _StopFlag:
         self._previous: dict = {}
 
     def __enter__(self):
-        # Blocked while the socket, the handlers and the watcher are put in place: a signal sent
-        # in between waits (pending) and is handled once all of them are, never raising
-        # KeyboardInterrupt halfway. The watcher inherits the mask and so never takes one itself.
+        # Blocked in this thread while the socket, the handlers and the watcher are put in place:
+        # where it is the only thread (the command line, before its imports), a signal sent in
+        # between waits and is handled once all of them are, never raising KeyboardInterrupt
+        # halfway. The watcher inherits the mask, so it never takes a signal itself.
         blocked = signal.pthread_sigmask(signal.SIG_BLOCK, EXIT_SIGNAL)
         try:
             self._read, self._write = socket.socketpair()

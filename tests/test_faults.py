@@ -339,28 +339,37 @@ def _wait_for_signal_handling(proc, timeout=60.0):
     raise AssertionError("no signal handling within the timeout")
 
 
-@pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signals need the main thread")
-def test_a_signal_while_the_handling_is_put_in_place_waits_for_it(monkeypatch, capfd):
+# Run as `python -c`: a fresh process, where the main thread is the only one (as in `python -m
+# d2ac_jax.train` before its imports), so a signal the main thread blocks waits for it.
+SIGNAL_IN_THE_WINDOW = """
+import os, signal, socket, sys, time
+from d2ac_jax import train
+assert len(os.listdir("/proc/self/task")) == 1
+real = socket.socketpair
+def socketpair_then_sigint(*args):
+    pair = real(*args)
+    os.kill(os.getpid(), signal.SIGINT)  # the socket is open, no handler set yet
+    return pair
+train.socket.socketpair = socketpair_then_sigint
+before = signal.getsignal(signal.SIGINT)
+with train._StopFlag() as stop:
+    train.socket.socketpair = real
+    end = time.monotonic() + 10.0
+    while stop.signum is None and time.monotonic() < end:  # the watcher thread reads the socket
+        time.sleep(0.01)
+print("signum", stop.signum, "restored", signal.getsignal(signal.SIGINT) is before)
+"""
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux's /proc")
+def test_a_signal_while_the_handling_is_put_in_place_waits_for_it():
     """The window the test below can race into, made certain: a SIGINT sent as the wakeup socket
     opens (before any handler is set) neither raises KeyboardInterrupt nor is lost."""
-    from d2ac_jax import train
-
-    def socketpair_then_sigint(*args):
-        pair = real_socketpair(*args)
-        os.kill(os.getpid(), signal.SIGINT)
-        return pair
-
-    real_socketpair = train.socket.socketpair
-    monkeypatch.setattr(train.socket, "socketpair", socketpair_then_sigint)
-    before = signal.getsignal(signal.SIGINT)
-    with train._StopFlag() as stop:
-        monkeypatch.undo()
-        end = time.monotonic() + 10.0
-        while stop.signum is None and time.monotonic() < end:  # the watcher thread reads the socket
-            time.sleep(0.01)
-    assert stop.signum == signal.SIGINT
-    assert signal.getsignal(signal.SIGINT) is before  # restored on exit
-    assert "SIGINT: stopping after the first chunk (still setting up)" in capfd.readouterr().err
+    proc = subprocess.run([sys.executable, "-c", SIGNAL_IN_THE_WINDOW], capture_output=True, text=True, timeout=60,
+                          cwd=REPO)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["signum", str(int(signal.SIGINT)), "restored", "True"], proc.stdout
+    assert "SIGINT: stopping after the first chunk (still setting up)" in proc.stderr
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs Linux's /proc")
