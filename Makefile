@@ -6,8 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 ARGS ?=
 # Test processes: two workers, one per core of a 2-core CPU, where `make test` takes
-# about 7 min (its last full run: 399 s, 2 workers, idle cores, 2026-12-25; shared
-# cores take longer). Whole files go to one worker, so each module's compiled fixtures are
+# about 8 min (461 s, 2 workers, idle cores, 2026-12-25; shared cores take longer). Whole files go to one worker, so each module's compiled fixtures are
 # built once.
 TEST_WORKERS ?= 2
 PYTEST := $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
