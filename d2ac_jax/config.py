@@ -119,8 +119,9 @@ class LearnerConfig:
     loss_stabiliser: float = 0.1
     target_noise_clip: float = 3.0
     # Compute dtype of the target pass (next actions and target critic on the next observations
-    # the target reads: one row per window under hindsight, every row under send/arrival): "float32", or "bfloat16" to halve its activation traffic. A speed knob
-    # that changes the targets' rounding (about 3 significant digits); parameters stay float32.
+    # the target reads: one row per window under hindsight, every row under send/arrival):
+    # "float32", or "bfloat16" to halve its activation traffic. A speed knob that changes the
+    # targets' rounding (about 3 significant digits); parameters stay float32.
     target_dtype: str = "float32"
     # hindsight, not the paper's send: 2950 against 1431 on hopper under the uniform delay at 1e6
     # updates (4096 x 204, the observation alone; docs/SDR_LAW.md)
