@@ -16,8 +16,8 @@ from typing import Any, Mapping
 
 from d2ac_jax import delays as delays_lib
 
-__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnerConfig", "AgentConfig", "TrainConfig", "ConfigError", "from_dict", "load_yaml", "load_run_config",
-           "apply_overrides"]
+__all__ = ["ALGORITHMS", "AlgorithmSpec", "LearnerConfig", "AgentConfig", "TrainConfig", "ConfigError", "from_dict",
+           "load_yaml", "load_run_config", "apply_overrides"]
 
 
 class ConfigError(ValueError):

@@ -54,13 +54,20 @@ def tuned(c: dict) -> str:
     if not os.path.exists(path):
         return ""
     keys = [f.name for f in dataclasses.fields(LearnerConfig) if f.name not in _NAMED]
-    algo = c.get("algo", "d2ac")
-    if algo not in ALGORITHMS or not ALGORITHMS[algo].sdr or (c.get("obs_delay") == c.get("action_delay") == "none"):
+    if not trains_sdr_target(c):
         keys = [k for k in keys if k not in PAPER_SDR]  # the SDR keys do nothing there
     learner = {f.name: f.default for f in dataclasses.fields(LearnerConfig)}
     base = dataclasses.asdict(load_yaml(path, base=TrainConfig(**learner)))
     return " ".join(f"{k}={_plain(c[k])}".replace(" ", "") for k in keys
                     if k in c and _plain(c[k]) != _plain(base[k]))
+
+
+def trains_sdr_target(c: dict) -> bool:
+    """Whether the run of config ``c`` trains an SDR target that its law shapes: an algorithm
+    with one, under some delay (without any, every law gives the same target)."""
+    algo = c.get("algo", "d2ac")
+    undelayed = c.get("obs_delay") == "none" and c.get("action_delay") == "none"
+    return algo in ALGORITHMS and ALGORITHMS[algo].sdr and not undelayed
 
 
 def label(directory: str) -> str:
@@ -72,8 +79,7 @@ def label(directory: str) -> str:
     with open(os.path.join(directory, "config.yaml")) as f:
         c = yaml.safe_load(f)
     algo = c.get("algo", "d2ac")
-    undelayed = c.get("obs_delay") == "none" and c.get("action_delay") == "none"
-    if algo in ALGORITHMS and ALGORITHMS[algo].sdr and not undelayed:
+    if trains_sdr_target(c):
         law = f"{c.get('sdr_law', 'send')}/{c.get('sdr_unapplied', 'fallback')}"
         law += "" if c.get("sdr_return", "single") == "single" else f"/{c['sdr_return']}"
         law += "" if algo == "d2ac" else f" {algo}"

@@ -111,8 +111,8 @@ def train(out: str, env: str, variant: str, flags: list[str], seeds: int, suffix
         cmd = ["--resume", directory]
     else:
         cmd = ["--env", env, "--delays", ",".join(DELAYS), "--seeds", str(seeds), "--set", f"sdr_law={law}",
-               "--set", f"sdr_unapplied={unapplied}", "--set", f"sdr_return={rest[0] if rest else 'single'}", "--set", f"sdr_input={sdr_input}",
-               *flags, "--out", directory]
+               "--set", f"sdr_unapplied={unapplied}", "--set", f"sdr_return={rest[0] if rest else 'single'}",
+               "--set", f"sdr_input={sdr_input}", *flags, "--out", directory]
     print(f"== {os.path.basename(directory)}: {' '.join(cmd)}", flush=True)
     return subprocess.call([sys.executable, "-m", "d2ac_jax.train", *cmd])
 
@@ -200,9 +200,18 @@ def stats_table(header: str, dirs: dict[str, list[str]], stats: dict, upto: int 
             row.append(cell(m, s, m >= best - best_sem))
         steps = min(evaluated_updates(x, upto) for x in dirs[v])
         ended = all(finished(x) for x in dirs[v])
-        short = "" if (ended if upto is None else steps >= upto) else f"{'' if ended else 'unfinished, '}{steps} updates"
+        reached = ended if upto is None else steps >= upto
+        short = "" if reached else f"{'' if ended else 'unfinished, '}{steps} updates"
         lines.append(f"| {v}{f' ({short})' if short else ''} | " + " | ".join(row) + " |")
     return lines
+
+
+def matching(label: str, names) -> str | None:
+    """``label`` if it is one of ``names``, else the first name it begins (``send/fallback`` finds
+    ``send/fallback obs 256x13``), else None."""
+    if label in names:
+        return label
+    return next((v for v in names if v.startswith(label + " ")), None)
 
 
 def table(out: str, envs: list[str], variants: list[str], references: dict[str, list[str]],
@@ -219,7 +228,7 @@ def table(out: str, envs: list[str], variants: list[str], references: dict[str, 
                   ""]
         lines += [f"Mean of each seed's last {LATE} evaluations:", "",
                   *stats_table(f"variant, last {LATE}", dirs, late, upto)]
-        base = baseline if baseline in have else next((v for v in have if v.startswith(baseline + " ")), None)
+        base = matching(baseline, have)
         if base is not None:
             lines += ["", f"Final return's margin over {base} (difference of means / combined s.e.m.; "
                       "> 1: ahead):", "", "| variant | " + " | ".join(DELAYS) + " |", "|---|" + "---|" * len(DELAYS)]
@@ -324,11 +333,12 @@ def main(argv=None) -> int:
         name.split("_", 1)[1].replace("_", "/") for name in os.listdir(args.out)
         if os.path.isdir(os.path.join(args.out, name)) and name.split("_", 1)[0] in envs})
     known = set(all_variants) | {label.split(":", 1)[1] for label in references}
-    if args.baseline != BASELINE and not any(k == args.baseline or k.startswith(args.baseline + " ") for k in known):
+    if args.baseline != BASELINE and matching(args.baseline, known) is None:
         raise SystemExit(f"error: --baseline {args.baseline!r} is none of the variants and references "
                          f"({', '.join(sorted(known))})")
     upto = args.updates
-    body = table(args.out, envs, all_variants, references, upto, args.baseline)  # first: it refuses a delay found in two parts
+    # first: it refuses a delay found in two parts
+    body = table(args.out, envs, all_variants, references, upto, args.baseline)
     if upto is None:
         for env in envs:
             figure(args.out, env, all_variants, references)

@@ -83,10 +83,6 @@ CRITIC_METRICS = ("critic_loss", "q_mean", "q_std", "target_mean", "unapplied")
 ACTOR_METRICS = ("policy_loss", "alpha", "entropy", "alpha_loss")
 
 
-# What next_row_inputs reads of a window's rows.
-NEXT_ROW_FIELDS = ("next_obs", "action", "history", "action_lag", "next_true_obs", "next_true_in_flight")
-
-
 def at_index(x: jax.Array, d: jax.Array) -> jax.Array:
     """``x[:, d]`` for ``x`` ``[batch, window, ...]`` and a traced scalar index ``d``."""
     return jax.lax.dynamic_index_in_dim(x, d, axis=1, keepdims=False)
@@ -330,7 +326,7 @@ def make_agent(config: AgentConfig) -> Agent:
             return soft_values(state, *map(flat, next_row_inputs(state, batch, slice(None))), key).reshape((b, w))
         row = jnp.argmax(weights, axis=1)  # [B]
         at_row = lambda x: jnp.take_along_axis(x, row.reshape((b, 1) + (1,) * (x.ndim - 2)), axis=1)  # noqa: E731
-        picked = {k: at_row(batch[k]) for k in NEXT_ROW_FIELDS if k in batch}  # [B, 1, ...]
+        picked = jax.tree.map(at_row, batch)  # [B, 1, ...]; XLA drops the fields next_row_inputs does not read
         value = soft_values(state, *(x[:, 0] for x in next_row_inputs(state, picked, slice(0, 1))), key)
         return jnp.where(jnp.arange(w) == row[:, None], value[:, None], 0.0)
 
