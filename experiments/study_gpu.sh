@@ -53,14 +53,27 @@ launch() {
     setsid nohup "$PY" "$@" > "$STUDY/stream$i.log" 2>&1 < /dev/null & echo $! > "$STUDY/stream$i.pid")
 }
 
+alive() { kill -0 "$(cat "${1%.log}.pid")" 2> /dev/null; }
+
 show_started() {
-  sleep 5
+  # Until every stream has printed the trainer's banner (it is set up: its flags and run directory
+  # were taken) or exited, at most 30 s: a slow start is not taken for a stream that lives on.
+  local end=$((SECONDS + 30)) f pending
+  sleep 2
+  while [ $SECONDS -lt $end ]; do
+    pending=0
+    for f in "$STUDY"/stream*.log; do
+      alive "$f" && ! grep -q '^d2ac-jax ' "$f" && pending=1
+    done
+    [ $pending -eq 0 ] && break
+    sleep 1
+  done
   cat "$STUDY/device.txt"
   local dead=0
   for f in "$STUDY"/stream*.log; do
     echo "== $f"; tail -n 2 "$f"
     # a stream that is gone already and did not finish cleanly (bad flags, a taken run directory)
-    if ! kill -0 "$(cat "${f%.log}.pid")" 2> /dev/null && ! grep -qE '^(done|wrote) ' "$f"; then
+    if ! alive "$f" && ! grep -qE '^(done|wrote) ' "$f"; then
       echo "error: stream ${f##*/} ended at once" >&2; dead=1
     fi
   done
